@@ -1,0 +1,51 @@
+"""nox sessions: `nox -s tests`, `nox -s build-book`, `nox -s book-check`, `nox -s lint`, `nox -s benchmarks`.
+
+Every session installs the full pinned environment from `environment.lock` (hashes required) with uv,
+then this package without dependencies, so a fresh machine needs only Python and nox.
+"""
+
+from __future__ import annotations
+
+import os
+
+import nox
+
+nox.options.default_venv_backend = "uv"
+nox.options.sessions = ["tests"]
+PY = "3.11"
+
+
+def _install(session: nox.Session) -> None:
+    session.install("--require-hashes", "-r", "environment.lock")
+    session.install("--no-deps", "--no-build-isolation", "-e", ".")
+
+
+@nox.session(python=PY)
+def tests(session: nox.Session) -> None:
+    """The test suite (numerics, data layer, DEM smoke scenes)."""
+    _install(session)
+    session.run("python", "-m", "pytest", *(session.posargs or ["-q"]))
+
+
+@nox.session(python=PY)
+def lint(session: nox.Session) -> None:
+    _install(session)
+    session.run("ruff", "check", "src", "tests", "benchmarks", "noxfile.py")
+
+
+@nox.session(python=PY)
+def benchmarks(session: nox.Session) -> None:
+    """Speed as ratios against baselines measured in the same run; writes benchmarks/results/."""
+    _install(session)
+    for script in session.posargs or ["steady.py", "fitting.py"]:
+        session.run("python", os.path.join("benchmarks", script))
+
+
+@nox.session(name="build-book", python=PY)
+def build_book(session: nox.Session) -> None:
+    """The HTML report (book/_build/html): executes every page; -W turns warnings and failing cells into errors."""
+    _install(session)
+    env = {"BIDISEG_OFFLINE": "1"}
+    if os.environ.get("CI"):
+        env["BIDISEG_BOOK_EXECUTE"] = "force"
+    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going", env=env)

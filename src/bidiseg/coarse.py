@@ -1,0 +1,186 @@
+r"""Coarse-graining particle data into continuum fields, Appendix B (B1)-(B5).
+
+(B1)  Phi^v(z) = 1/(Lx Ly) sum_{i in S^v} V_i  exp(-(z - z_i)^2 / 2c^2) / (sqrt(2 pi) c)  H(3c - |z - z_i|)
+(B2)  phi^v = Phi^v / Phi,  Phi = Phi^s + Phi^l        (NaN where Phi = 0: no material there)
+(B3)  Phi^v(y, z) = 1/Lx sum V_i exp(-r_i^2/2c^2) / (2 pi c^2) H(3c - r_i),  r_i^2 = (y - y_i)^2 + (z - z_i)^2  (periodic in y)
+(B5)  u(z) = 1/(Lx Ly Phi(z)) sum_i V_i u_i exp(-(z - z_i)^2/2c^2) / (sqrt(2 pi) c) H(3c - |z - z_i|)
+
+Each particle touches only the grid points within 3c of it, so the cost is linear in the number of
+particles (``N * 6c/dz`` kernel evaluations on a uniform grid); the result equals the direct double sum
+over particles and grid points.  Lengths are in d^s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Profile1D", "profile_1d", "velocity_1d", "field_2d", "free_surface", "time_average", "SPECIES"]
+
+SPECIES = {"s": 0, "l": 1}  # species codes: 0 = small, 1 = large
+
+
+def _validate(z_i: NDArray, d_i: NDArray, species: NDArray, c: float, grid: NDArray) -> None:
+    if c is None or not np.isfinite(c) or c <= 0:
+        raise ValueError(f"coarse-graining width c must be finite and > 0, got {c!r}")
+    if z_i.ndim != 1 or d_i.shape != z_i.shape or species.shape != z_i.shape:
+        raise ValueError("z_i, d_i and species must be 1-D arrays of equal length")
+    if not (np.all(np.isfinite(z_i)) and np.all(np.isfinite(d_i))):
+        raise ValueError("particle positions and diameters must be finite")
+    if np.any(d_i <= 0):
+        raise ValueError("particle diameters must be > 0")
+    if not np.all(np.isin(species, (0, 1))):
+        raise ValueError("species must be 0 (small) or 1 (large)")
+    if grid.ndim != 1 or len(grid) < 2 or not np.all(np.isfinite(grid)):
+        raise ValueError("the output grid must be a finite 1-D array of at least 2 points")
+    steps = np.diff(grid)
+    if np.any(steps <= 0) or not np.allclose(steps, steps[0], rtol=1e-9, atol=0):
+        raise ValueError("the output grid must be uniform and increasing")
+
+
+def _gauss_sum_1d(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
+    """sum_i w_i g_c(z_j - z_i) H(3c - |z_j - z_i|) on a uniform grid, touching only points within 3c."""
+    z0, dz = grid[0], grid[1] - grid[0]
+    n = len(grid)
+    cut = 3.0 * c
+    first = np.ceil((z_i - cut - z0) / dz).astype(np.int64)
+    width = int(np.floor(2 * cut / dz)) + 2
+    out = np.zeros(n)
+    norm = 1.0 / (np.sqrt(2.0 * np.pi) * c)
+    for k in range(width):
+        j = first + k
+        ok = (j >= 0) & (j < n)
+        jj = j[ok]
+        r = grid[jj] - z_i[ok]
+        inside = np.abs(r) <= cut
+        w = weights[ok][inside] * norm * np.exp(-0.5 * (r[inside] / c) ** 2)
+        out += np.bincount(jj[inside], weights=w, minlength=n)
+    return out
+
+
+@dataclass
+class Profile1D:
+    z: NDArray
+    Phi_s: NDArray
+    Phi_l: NDArray
+
+    @property
+    def Phi(self) -> NDArray:
+        return self.Phi_s + self.Phi_l
+
+    @property
+    def phi_s(self) -> NDArray:
+        """(B2): phi^s = Phi^s / Phi, NaN where there is no material."""
+        Phi = self.Phi
+        out = np.full_like(Phi, np.nan)
+        np.divide(self.Phi_s, Phi, out=out, where=Phi > 0)
+        return out
+
+
+def profile_1d(
+    z_i: ArrayLike, d_i: ArrayLike, species: ArrayLike, Lx: float, Ly: float, z: ArrayLike, c: float
+) -> Profile1D:
+    """(B1)-(B2): volume fractions Phi^s(z), Phi^l(z) of one snapshot on the uniform grid ``z``."""
+    z_i, d_i, species, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, species, z))
+    _validate(z_i, d_i, species, c, z)
+    if not (Lx > 0 and Ly > 0):
+        raise ValueError("Lx and Ly must be > 0")
+    V = np.pi / 6.0 * d_i**3
+    area = Lx * Ly
+    small = species == 0
+    if not np.any(small) and not np.any(~small):
+        raise ValueError("no particles")
+    Phi_s = _gauss_sum_1d(z_i[small], V[small], z, c) / area
+    Phi_l = _gauss_sum_1d(z_i[~small], V[~small], z, c) / area
+    return Profile1D(z, Phi_s, Phi_l)
+
+
+def velocity_1d(
+    z_i: ArrayLike, d_i: ArrayLike, u_i: ArrayLike, Lx: float, Ly: float, z: ArrayLike, c: float
+) -> NDArray:
+    """(B5): volume-weighted coarse-grained velocity u(z) (NaN where Phi = 0)."""
+    z_i, d_i, u_i, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, u_i, z))
+    _validate(z_i, d_i, np.zeros_like(z_i), c, z)
+    if u_i.shape != z_i.shape or not np.all(np.isfinite(u_i)):
+        raise ValueError("u_i must be finite and shaped like z_i")
+    V = np.pi / 6.0 * d_i**3
+    num = _gauss_sum_1d(z_i, V * u_i, z, c)
+    den = _gauss_sum_1d(z_i, V, z, c)
+    out = np.full_like(num, np.nan)
+    np.divide(num, den, out=out, where=den > 0)
+    return out
+
+
+def field_2d(
+    y_i: ArrayLike,
+    z_i: ArrayLike,
+    d_i: ArrayLike,
+    species: ArrayLike,
+    Lx: float,
+    Ly: float,
+    y: ArrayLike,
+    z: ArrayLike,
+    c: float,
+) -> tuple[NDArray, NDArray]:
+    """(B3)-(B4): Phi^s(y, z), Phi^l(y, z) with the 2-D Gaussian, periodic in y (period Ly).
+
+    The radial cut-off H(3c - r) couples y and z, so the sum runs per particle over the (y, z) points
+    of its 3c square and keeps those inside the disc."""
+    y_i, z_i, d_i, species, y, z = (np.asarray(a, dtype=float) for a in (y_i, z_i, d_i, species, y, z))
+    _validate(z_i, d_i, species, c, z)
+    _validate(y_i, d_i, species, c, y)
+    if 6 * c > Ly:
+        raise ValueError("c too large for the periodic width Ly (6c > Ly)")
+    V = np.pi / 6.0 * d_i**3
+    out = []
+    y0, dy, ny = y[0], y[1] - y[0], len(y)
+    z0, dzz, nz = z[0], z[1] - z[0], len(z)
+    cut = 3 * c
+    norm = 1.0 / (2 * np.pi * c**2 * Lx)
+    for sp in (0, 1):
+        m = species == sp
+        yi, zi, Vi = y_i[m], z_i[m], V[m]
+        acc = np.zeros(ny * nz)
+        fy = np.ceil((yi - cut - y0) / dy).astype(np.int64)
+        fz = np.ceil((zi - cut - z0) / dzz).astype(np.int64)
+        wy = int(np.floor(2 * cut / dy)) + 2
+        wz = int(np.floor(2 * cut / dzz)) + 2
+        for a in range(wy):
+            jy = fy + a
+            ry = y0 + jy * dy - yi
+            jy_wrapped = np.mod(jy, ny) if np.isclose(ny * dy, Ly) else jy
+            for b in range(wz):
+                jz = fz + b
+                rz = z[np.clip(jz, 0, nz - 1)] - zi
+                r2 = ry**2 + rz**2
+                ok = (jz >= 0) & (jz < nz) & (r2 <= cut**2) & (jy_wrapped >= 0) & (jy_wrapped < ny)
+                flat = jy_wrapped[ok] * nz + jz[ok]
+                acc += np.bincount(flat, weights=Vi[ok] * norm * np.exp(-0.5 * r2[ok] / c**2), minlength=ny * nz)
+        out.append(acc.reshape(ny, nz))
+    return out[0], out[1]
+
+
+def free_surface(z: ArrayLike, Phi: ArrayLike, threshold: float = 0.1) -> float:
+    """Height where the (time-averaged) solids fraction Phi first falls below ``threshold`` going up from
+    its maximum (Appendix B: 0.1; figure 5c uses 0.2 with c = 4.8 d^l), linearly interpolated."""
+    z, Phi = np.asarray(z, float), np.asarray(Phi, float)
+    top = int(np.argmax(Phi))
+    above = np.flatnonzero(Phi[top:] < threshold)
+    if len(above) == 0:
+        raise ValueError("Phi never falls below the threshold: the grid does not reach the free surface")
+    j = top + above[0]
+    z0, z1, p0, p1 = z[j - 1], z[j], Phi[j - 1], Phi[j]
+    return float(z0 + (p0 - threshold) * (z1 - z0) / (p0 - p1))
+
+
+def time_average(profiles: list[Profile1D]) -> Profile1D:
+    """Average Phi^s and Phi^l over snapshots (phi^s is then taken from the averaged fractions)."""
+    if not profiles:
+        raise ValueError("no snapshots to average")
+    return Profile1D(
+        profiles[0].z,
+        np.mean([p.Phi_s for p in profiles], axis=0),
+        np.mean([p.Phi_l for p in profiles], axis=0),
+    )

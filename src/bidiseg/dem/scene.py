@@ -1,0 +1,157 @@
+"""Declarative DEM scenes, composed of effects (§2.1, §3.2, Appendix A).
+
+A :class:`Scene` is one flow effect (:class:`InclinedPlane` or :class:`SimpleShear`), one
+:class:`ParticleSet`, one :class:`Contact` law and the :class:`Outputs` it asks for.  The LAMMPS deck
+(:mod:`.deck`) is assembled from these and nothing else: a scene that asks for no velocity dumps none; a
+simple-shear scene has no gravity and no base.  Units: d^s = 1, rho_* = 1, g = 1 (time in (d^s/g)^1/2);
+simple shear uses gammadot = 1 (time in 1/gammadot).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from math import log, pi
+
+
+@dataclass(frozen=True)
+class InclinedPlane:
+    """Gravity at angle theta to the slope normal; periodic in x (down-slope) and y; a rough frozen base."""
+
+    theta: float = 25.0  # degrees
+    Lx: float = 12.0  # in d^l
+    Ly: float = 8.0  # in d^l
+    base_thickness: float = 2.0  # frozen settled mixture, in d^l (a thin base lets the flow accelerate)
+    settle_time: float = 30.0
+    kind: str = "inclined_plane"
+
+
+@dataclass(frozen=True)
+class SimpleShear:
+    """Lees–Edwards simple shear u = (gammadot z, 0, 0): fix deform xz erate, fully periodic, no gravity, no walls."""
+
+    gammadot: float = 1.0
+    Lx: float = 48.0  # in d^l
+    Ly: float = 10.0
+    Lz: float = 12.0
+    kind: str = "simple_shear"
+
+
+@dataclass(frozen=True)
+class ParticleSet:
+    """Bidisperse spheres: size ratio R = d^l/d^s, small-particle fraction, +-polydispersity per species.
+
+    For a chute, ``mass_per_area`` (rho_* d^s; the paper: 60) fixes the amount; for simple shear,
+    ``solids_fraction`` Phi does.  ``intruder`` = a single large particle (phibar = 1^-).
+    """
+
+    R: float
+    phibar: float
+    mass_per_area: float | None = 60.0
+    solids_fraction: float | None = None
+    poly_s: float = 0.1
+    poly_l: float = 0.1
+    intruder: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.R >= 1):
+            raise ValueError(f"R must be >= 1, got {self.R}")
+        if not self.intruder and not (0 < self.phibar < 1):
+            raise ValueError(f"phibar must lie in (0, 1), got {self.phibar}")
+        if (self.mass_per_area is None) == (self.solids_fraction is None):
+            raise ValueError("give exactly one of mass_per_area (chute) and solids_fraction (shear box)")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Linear spring–dashpot with static friction (§2.1): fixed binary collision time t_c and restitution e
+    for every species pair (k_n from the pair's reduced mass), k_t = 2/7 k_n, gamma_t = gamma_n / 2, mu = 0.5,
+    dt = t_c / 50; ``synchronized_verlet`` (arXiv 2410.14798) for large size ratios."""
+
+    t_c: float = 0.005
+    e: float = 0.8
+    mu: float = 0.5
+    kt_over_kn: float = 2.0 / 7.0
+    gt_over_gn: float = 0.5
+    steps_per_tc: int = 50
+    synchronized_verlet: bool = True
+
+    @property
+    def dt(self) -> float:
+        return self.t_c / self.steps_per_tc
+
+    @property
+    def eta_n0(self) -> float:
+        """Normal damping rate for LAMMPS ``damping mass_velocity``: eta_n = eta_n0 m_eff, eta_n0 = -2 ln(e)/t_c."""
+        return -2.0 * log(self.e) / self.t_c
+
+    def k_n(self, m_eff: float) -> float:
+        """Normal stiffness giving collision time t_c at reduced mass m_eff: m_eff (pi^2 + ln^2 e) / t_c^2."""
+        return m_eff * (pi**2 + log(self.e) ** 2) / self.t_c**2
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What the scene must produce.  Only requested dumps are written."""
+
+    profiles: bool = True  # steady, time-averaged phi_s(z), Phi(z)
+    velocity: bool = True  # u(z)
+    spacetime: bool = False  # phi_s(t, z) at fine c (figures 5-7)
+    spacetime_every: float = 10.0
+    rdf: bool = False  # large-pair g(r) snapshots
+    snapshots: bool = False  # particle positions for renders
+    n_samples: int = 10  # steady averaging: 10 snapshots ...
+    sample_every: float = 100.0  # ... 100 time units apart (Appendix B)
+
+
+@dataclass(frozen=True)
+class Steady:
+    """Steady state is detected, not assumed: the run goes on until the depth-averaged velocity and the
+    large-particle centre of mass change by less than these between two consecutive windows."""
+
+    window: float = 100.0
+    rel_velocity: float = 0.03
+    com: float = 0.1  # in d^l
+    t_min: float = 200.0
+    t_max: float = 3000.0
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    flow: InclinedPlane | SimpleShear
+    particles: ParticleSet
+    contact: Contact = field(default_factory=Contact)
+    outputs: Outputs = field(default_factory=Outputs)
+    steady: Steady = field(default_factory=Steady)
+    tier: str = "paper"
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.flow, SimpleShear) and self.particles.solids_fraction is None:
+            raise ValueError("a simple-shear scene needs particles.solids_fraction")
+        if isinstance(self.flow, InclinedPlane) and self.particles.mass_per_area is None:
+            raise ValueError("an inclined-plane scene needs particles.mass_per_area")
+
+    def spec(self) -> dict:
+        """The canonical, JSON-serialisable description (what the content hash is taken of)."""
+        return asdict(self)
+
+    def key(self) -> str:
+        blob = json.dumps(self.spec(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> Scene:
+        flow_cls = InclinedPlane if spec["flow"]["kind"] == "inclined_plane" else SimpleShear
+        return cls(
+            name=spec["name"],
+            flow=flow_cls(**spec["flow"]),
+            particles=ParticleSet(**spec["particles"]),
+            contact=Contact(**spec["contact"]),
+            outputs=Outputs(**spec["outputs"]),
+            steady=Steady(**spec["steady"]),
+            tier=spec["tier"],
+            seed=spec["seed"],
+        )

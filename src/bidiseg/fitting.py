@@ -1,0 +1,211 @@
+"""Fitting the flux parameters to steady DEM profiles (§6, Table 1), and extracting the flux (6.1)-(6.2).
+
+``fit_profiles`` fits all profiles of one size ratio at once, as the paper does: least squares between
+the model steady state (5.15) and the DEM profile at points spaced 3 d^s (R = 3) or 5 d^s (R = 6), first
+by Nelder–Mead (MATLAB's fminsearch) and then polished by a gradient method (trust-region least squares),
+whose Jacobian gives the standard errors.  Optional residual bootstrap gives percentile intervals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares, minimize
+
+from . import paper
+from .model import Flux, flux_from_params
+from .steady import Solver
+
+__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "PARAM_NAMES"]
+
+PARAM_NAMES = {"cubic": ("A", "phi_n"), "quintic": ("B1", "B2", "B3", "B4"), "quadratic": ("A",)}
+_DEFAULT_X0 = {
+    "cubic": {"A": 0.2, "phi_n": 0.8},
+    "quintic": {"B1": 0.6, "B2": 0.8, "B3": -3.0, "B4": 3.5},
+    "quadratic": {"A": 0.2},
+}
+
+
+@dataclass
+class FitPoints:
+    """The data the fit sees: per profile, its phibar, h, the chosen heights and values."""
+
+    phibar: NDArray
+    h: NDArray
+    z: list[NDArray]
+    phi: list[NDArray]
+
+    @property
+    def n(self) -> int:
+        return int(sum(len(z) for z in self.z))
+
+
+@dataclass
+class FitResult:
+    flux_kind: str
+    params: dict[str, float]
+    stderr: dict[str, float]
+    cov: NDArray
+    rss: float
+    n: int
+    D0: float
+    success: bool
+    nfev: int
+    nelder_mead: dict[str, float]
+    points: FitPoints
+    bootstrap: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+    @property
+    def flux(self) -> Flux:
+        return flux_from_params(self.flux_kind, self.params)
+
+    @property
+    def rms(self) -> float:
+        return float(np.sqrt(self.rss / self.n))
+
+
+def _thin(z: NDArray, spacing: float) -> NDArray:
+    """Indices of z (sorted) taken greedily so consecutive points are at least ``spacing`` apart."""
+    keep = []
+    last = -np.inf
+    for i, zi in enumerate(z):
+        if zi - last >= spacing - 1e-9:
+            keep.append(i)
+            last = zi
+    return np.array(keep, dtype=int)
+
+
+def fit_points(ds: xr.Dataset, spacing: float) -> FitPoints:
+    """Pick the fit points: finite phi_s with 0 <= z < h, thinned to ``spacing`` (in the units of z)."""
+    if "phi_s" not in ds or "h" not in ds:
+        raise ValueError("dataset must hold phi_s(phibar, z) and h(phibar)")
+    if set(ds["phi_s"].dims) != {"phibar", "z"}:
+        raise ValueError(f"phi_s must have dims (phibar, z), got {ds['phi_s'].dims}")
+    phi = ds["phi_s"].transpose("phibar", "z").values
+    zc = ds["z"].values
+    hs = ds["h"].values
+    pbs = ds["phibar"].values
+    Z, P = [], []
+    for i, (pb, h) in enumerate(zip(pbs, hs)):
+        if not (np.isfinite(h) and h > 0):
+            raise ValueError(f"h must be finite and > 0 (phibar={pb}), got {h}")
+        ok = np.isfinite(phi[i]) & (zc >= 0) & (zc < h)
+        zi, pi = zc[ok], phi[i][ok]
+        idx = _thin(zi, spacing)
+        Z.append(zi[idx])
+        P.append(pi[idx])
+    return FitPoints(np.asarray(pbs, float), np.asarray(hs, float), Z, P)
+
+
+def _model(kind: str, x: NDArray, pts: FitPoints, D0: float) -> NDArray:
+    params = dict(zip(PARAM_NAMES[kind], map(float, x)))
+    return np.concatenate(Solver(flux_from_params(kind, params), D0).profiles(pts.phibar, pts.z, pts.h))
+
+
+def _residuals(kind: str, x: NDArray, pts: FitPoints, data: NDArray, D0: float) -> NDArray:
+    return _model(kind, x, pts, D0) - data
+
+
+def fit_profiles(
+    ds: xr.Dataset,
+    flux: str = "cubic",
+    D0: float = 0.04,
+    spacing: float | None = None,
+    x0: dict[str, float] | None = None,
+    bootstrap: int = 0,
+    seed: int = 0,
+) -> FitResult:
+    """Fit ``flux`` ("cubic" 5.13 or "quintic" 5.14) to every profile in ``ds`` at once.
+
+    ``ds`` holds ``phi_s(phibar, z)`` (NaN where there is no data), ``h(phibar)`` and, for the default
+    spacing, ``attrs["R"]`` (3 d^s at R = 3, 5 d^s at R = 6, as in §6).
+    """
+    if flux not in PARAM_NAMES:
+        raise ValueError(f"flux must be one of {sorted(PARAM_NAMES)}, got {flux!r}")
+    if spacing is None:
+        R = ds.attrs.get("R")
+        if R is None or R not in paper.FIT_SPACING:
+            raise ValueError("give spacing= (no attrs['R'] in 3 or 6 to take the paper's spacing from)")
+        spacing = paper.FIT_SPACING[R]
+    pts = fit_points(ds, spacing)
+    data = np.concatenate(pts.phi)
+    names = PARAM_NAMES[flux]
+    start = dict(_DEFAULT_X0[flux])
+    if x0:
+        start.update(x0)
+    x_start = np.array([start[k] for k in names], dtype=float)
+
+    def cost(x: NDArray) -> float:
+        try:
+            r = _residuals(flux, x, pts, data, D0)
+        except ValueError:  # outside the admissible parameter set (A <= 0, phi_n <= 0, ...)
+            return np.inf
+        return float(r @ r)
+
+    nm = minimize(cost, x_start, method="Nelder-Mead",
+                  options={"xatol": 1e-5, "fatol": 1e-12, "maxiter": 4000, "maxfev": 8000, "adaptive": True})
+    if not np.isfinite(nm.fun):
+        raise RuntimeError("fit_profiles: Nelder-Mead found no admissible parameters")
+    lsq = least_squares(lambda x: _residuals(flux, x, pts, data, D0), nm.x, method="lm", xtol=1e-14,
+                        ftol=1e-15, gtol=1e-15, diff_step=1e-7)
+    if lsq.status <= 0:
+        raise RuntimeError(f"fit_profiles: least squares failed: {lsq.message}")
+    x = lsq.x
+    r = lsq.fun
+    n, p = len(r), len(x)
+    rss = float(r @ r)
+    J = lsq.jac
+    s2 = rss / max(n - p, 1)
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    res = FitResult(
+        flux_kind=flux,
+        params=dict(zip(names, map(float, x))),
+        stderr=dict(zip(names, map(float, np.sqrt(np.diag(cov))))),
+        cov=cov,
+        rss=rss,
+        n=n,
+        D0=D0,
+        success=bool(lsq.success and nm.success),
+        nfev=int(nm.nfev + lsq.nfev),
+        nelder_mead=dict(zip(names, map(float, nm.x))),
+        points=pts,
+    )
+    if bootstrap:
+        res.bootstrap = _bootstrap(flux, x, pts, data, r, D0, bootstrap, seed)
+    return res
+
+
+def _bootstrap(kind, x, pts, data, resid, D0, B, seed) -> dict[str, tuple[float, float]]:
+    """Residual bootstrap: refit to model + resampled residuals B times; 2.5–97.5 % percentile intervals."""
+    rng = np.random.default_rng(seed)
+    fitted = data + resid  # the model at the fit points (resid = model - data)
+    draws = []
+    for _ in range(B):
+        y = fitted + rng.choice(resid, size=len(resid), replace=True)
+        sol = least_squares(lambda xx, y=y: _model(kind, xx, pts, D0) - y, x, method="lm", xtol=1e-12, ftol=1e-12)
+        draws.append(sol.x)
+    draws = np.array(draws)
+    lo, hi = np.percentile(draws, [2.5, 97.5], axis=0)
+    return {k: (float(a), float(b)) for k, a, b in zip(PARAM_NAMES[kind], lo, hi)}
+
+
+def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz: float = 1.0) -> NDArray[np.float64]:
+    """The flux read off a steady profile, (6.1): ``f = -D0 (h - z) dphi/dz``, with the centred
+    difference (6.2) of step ``dz`` (d^s in the paper), interpolating phi at z +- dz.  NaN where z +- dz
+    leaves the data."""
+    z = np.asarray(z, dtype=float)
+    phi_s = np.asarray(phi_s, dtype=float)
+    if z.shape != phi_s.shape or z.ndim != 1:
+        raise ValueError("z and phi_s must be 1-D arrays of the same length")
+    if not (np.isfinite(h) and h > 0):
+        raise ValueError(f"h must be finite and > 0, got {h!r}")
+    if not (np.isfinite(dz) and dz > 0):
+        raise ValueError(f"dz must be finite and > 0, got {dz!r}")
+    ok = np.isfinite(phi_s)
+    zs, ps = z[ok], phi_s[ok]
+    up = np.interp(z + dz, zs, ps, left=np.nan, right=np.nan)
+    dn = np.interp(z - dz, zs, ps, left=np.nan, right=np.nan)
+    return -D0 * (h - z) * (up - dn) / (2.0 * dz)

@@ -1,0 +1,234 @@
+"""The continuum segregation model of §4–§5: flux functions, segregation velocities and flow dependence.
+
+Every flux function here is a polynomial in the small-particle concentration ``phi`` (``phi_s``)
+that vanishes at ``phi = 0`` and ``phi = 1``, stored in factored form ``f(phi) = K * prod(phi - rho_k)``.
+The factored form is what the exact steady solver (:mod:`bidiseg.steady`) needs: its partial
+fractions come straight from the roots.
+
+Sign convention (eq 5.11): ``F^s = gammadot dbar^2 (dp/dz) / p * f``.  On an inclined plane
+``dp/dz < 0``, so ``f > 0`` means small particles move down (large particles rise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "Flux",
+    "QuadraticFlux",
+    "CubicFlux",
+    "QuinticFlux",
+    "flux_from_params",
+    "w_seg_small",
+    "w_seg_large",
+    "mean_diameter",
+    "diffusivity",
+    "hydrostatic_pressure",
+    "segregation_flux",
+]
+
+
+def _finite_positive(name: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return value
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Flux:
+    """A polynomial flux ``f(phi) = K * prod_k (phi - roots[k])`` with roots 0 and 1 among ``roots``.
+
+    Subclasses give the paper's forms; ``params`` keeps the paper's parameter names.
+    """
+
+    K: float
+    roots: NDArray[np.complex128]
+    params: dict[str, float] = field(default_factory=dict)
+    name: str = "flux"
+
+    def __call__(self, phi: ArrayLike) -> NDArray[np.float64]:
+        phi = np.asarray(phi, dtype=float)
+        out = np.full(phi.shape, self.K, dtype=complex)
+        for r in self.roots:
+            out = out * (phi - r)
+        return out.real
+
+    def derivative(self, phi: ArrayLike) -> NDArray[np.float64]:
+        """df/dphi, from the product rule on the factored form."""
+        phi = np.asarray(phi, dtype=float)
+        total = np.zeros(phi.shape, dtype=complex)
+        for k in range(len(self.roots)):
+            term = np.full(phi.shape, self.K, dtype=complex)
+            for j, r in enumerate(self.roots):
+                if j != k:
+                    term = term * (phi - r)
+            total = total + term
+        return total.real
+
+    def _without(self, root: float, phi: ArrayLike) -> NDArray[np.float64]:
+        """f(phi) / (phi - root) evaluated without dividing (root must be one of ``roots``)."""
+        phi = np.asarray(phi, dtype=float)
+        idx = int(np.argmin(np.abs(self.roots - root)))
+        out = np.full(phi.shape, self.K, dtype=complex)
+        for j, r in enumerate(self.roots):
+            if j != idx:
+                out = out * (phi - r)
+        return out.real
+
+    def over_phi(self, phi: ArrayLike) -> NDArray[np.float64]:
+        """f(phi)/phi, exact at phi = 0 (the root at 0 is divided out analytically)."""
+        return self._without(0.0, phi)
+
+    def over_one_minus_phi(self, phi: ArrayLike) -> NDArray[np.float64]:
+        """f(phi)/(1 - phi), exact at phi = 1."""
+        return -self._without(1.0, phi)
+
+    @property
+    def neutral(self) -> float | None:
+        """The neutral concentration parameter (phi_n for the cubic, B2 for the quintic), or None."""
+        return None
+
+    @property
+    def interior_roots(self) -> NDArray[np.float64]:
+        """Real roots strictly inside (0, 1): the concentrations where segregation reverses."""
+        real = self.roots[np.abs(self.roots.imag) <= 1e-14 * (1 + np.abs(self.roots.real))].real
+        return np.sort(real[(real > 0) & (real < 1)])
+
+
+def _check_phi_n(name: str, phi_n: float) -> float:
+    phi_n = _finite(name, phi_n)
+    if phi_n <= 0:
+        raise ValueError(f"{name} must be > 0 (the neutral concentration), got {phi_n!r}")
+    return phi_n
+
+
+class QuadraticFlux(Flux):
+    """The symmetric flux of Dolgunin & Ukolov (eq 4.6 form): ``f = A phi (1 - phi)``."""
+
+    def __init__(self, A: float):
+        A = _finite_positive("A", A)
+        super().__init__(K=-A, roots=np.array([0.0, 1.0], dtype=complex), params={"A": A}, name="quadratic")
+
+
+class CubicFlux(Flux):
+    """The bidirectional cubic flux (eq 5.13): ``f3 = A phi (1 - phi) (phi_n - phi)``."""
+
+    def __init__(self, A: float, phi_n: float):
+        A = _finite_positive("A", A)
+        phi_n = _check_phi_n("phi_n", phi_n)
+        super().__init__(
+            K=A, roots=np.array([0.0, 1.0, phi_n], dtype=complex), params={"A": A, "phi_n": phi_n}, name="cubic"
+        )
+
+    @property
+    def neutral(self) -> float:
+        return self.params["phi_n"]
+
+
+class QuinticFlux(Flux):
+    """The quintic flux (eq 5.14): ``f5 = B1 phi (1 - phi) (B2 - phi) (1 + B3 phi + B4 phi^2)``."""
+
+    def __init__(self, B1: float, B2: float, B3: float, B4: float):
+        B1 = _finite_positive("B1", B1)
+        B2 = _check_phi_n("B2", B2)
+        B3 = _finite("B3", B3)
+        B4 = _finite("B4", B4)
+        # K prod(phi - r): (1 - phi)(B2 - phi) = (phi - 1)(phi - B2); 1 + B3 phi + B4 phi^2 = B4 (phi - r+)(phi - r-)
+        if B4 != 0.0:
+            quad_roots = np.roots([B4, B3, 1.0]).astype(complex)
+            K = B1 * B4
+        elif B3 != 0.0:
+            quad_roots = np.array([-1.0 / B3], dtype=complex)
+            K = B1 * B3
+        else:
+            quad_roots = np.array([], dtype=complex)
+            K = B1
+        roots = np.concatenate([np.array([0.0, 1.0, B2], dtype=complex), quad_roots])
+        super().__init__(K=K, roots=roots, params={"B1": B1, "B2": B2, "B3": B3, "B4": B4}, name="quintic")
+
+    @property
+    def neutral(self) -> float:
+        return self.params["B2"]
+
+
+def flux_from_params(kind: str, params: dict[str, float]) -> Flux:
+    """Build a flux from its name (``"quadratic"``, ``"cubic"``, ``"quintic"``) and paper-named parameters."""
+    kinds = {"quadratic": QuadraticFlux, "cubic": CubicFlux, "quintic": QuinticFlux}
+    if kind not in kinds:
+        raise ValueError(f"flux must be one of {sorted(kinds)}, got {kind!r}")
+    return kinds[kind](**params)
+
+
+# --- segregation velocities (5.5), (5.6) ------------------------------------------------------------
+
+
+def w_seg_small(F: Flux, phi: ArrayLike) -> NDArray[np.float64]:
+    """Small-particle segregation velocity (5.5): ``w^s_seg = F^s / phi^s``, with ``F^s = F(phi)``.
+
+    ``F`` is the small-particle flux itself (e.g. ``q phi (1-phi)(phi_n - phi)`` with q < 0, figure 13);
+    the root at 0 is divided out exactly, so the small-intruder limit phi -> 0+ is finite.
+    """
+    return F.over_phi(phi)
+
+
+def w_seg_large(F: Flux, phi: ArrayLike) -> NDArray[np.float64]:
+    """Large-particle segregation velocity (5.6): ``w^l_seg = -F^s / (1 - phi^s)``, exact at phi -> 1-."""
+    return -F.over_one_minus_phi(phi)
+
+
+# --- flow dependence (5.9)–(5.12) -------------------------------------------------------------------
+
+
+def mean_diameter(phi_s: ArrayLike, d_s: float = 1.0, d_l: float = 2.0) -> NDArray[np.float64]:
+    """Volume-weighted mean diameter (5.9): ``dbar = phi^s d^s + phi^l d^l``."""
+    phi_s = np.asarray(phi_s, dtype=float)
+    return phi_s * d_s + (1.0 - phi_s) * d_l
+
+
+def diffusivity(
+    phi_s: ArrayLike, gammadot: ArrayLike, d_s: float = 1.0, d_l: float = 2.0, D0: float = 0.04
+) -> NDArray[np.float64]:
+    """Binary diffusion coefficient (5.10): ``D = D0 gammadot dbar^2``."""
+    _finite_positive("D0", D0)
+    return D0 * np.asarray(gammadot, dtype=float) * mean_diameter(phi_s, d_s, d_l) ** 2
+
+
+def hydrostatic_pressure(
+    z: ArrayLike, h: float, theta_deg: float, Phi: float = 0.6, rho: float = 1.0, g: float = 1.0
+) -> NDArray[np.float64]:
+    """Hydrostatic pressure (5.12): ``p = rho_* Phi g cos(theta) (h - z)``."""
+    _finite_positive("h", h)
+    return rho * Phi * g * np.cos(np.deg2rad(theta_deg)) * (h - np.asarray(z, dtype=float))
+
+
+def segregation_flux(
+    f: Flux,
+    phi_s: ArrayLike,
+    z: ArrayLike,
+    h: float,
+    gammadot: ArrayLike,
+    d_s: float = 1.0,
+    d_l: float = 2.0,
+) -> NDArray[np.float64]:
+    """Small-particle segregation flux with its flow dependence (5.11) under hydrostatic pressure (5.12).
+
+    ``F^s = gammadot dbar^2 (dp/dz)/p f(phi) = -gammadot dbar^2 f(phi) / (h - z)``; the prefactors
+    rho_* Phi g cos(theta) cancel in (dp/dz)/p.  Diverges as 1/(h - z) at the free surface.
+    """
+    _finite_positive("h", h)
+    phi_s = np.asarray(phi_s, dtype=float)
+    z = np.asarray(z, dtype=float)
+    return -np.asarray(gammadot, dtype=float) * mean_diameter(phi_s, d_s, d_l) ** 2 * f(phi_s) / (h - z)

@@ -1,0 +1,54 @@
+"""Values published in the paper, keyed as the paper states them.
+
+``TABLE1`` is Table 1 (fitted flux parameters); ``TABLE2`` is Appendix A, Table 2 (inclined-plane DEM runs).
+Nothing here is computed: these are the numbers to compare against.
+"""
+
+from __future__ import annotations
+
+#: Table 1: fitted parameters of the cubic (5.13) and quintic (5.14) flux functions.
+TABLE1: dict[tuple[int, str], dict[str, float]] = {
+    (3, "cubic"): {"A": 0.132, "phi_n": 1.28},
+    (6, "cubic"): {"A": 0.310, "phi_n": 0.597},
+    (3, "quintic"): {"B1": 0.600, "B2": 1.14, "B3": -2.94, "B4": 2.66},
+    (6, "quintic"): {"B1": 0.600, "B2": 0.632, "B3": -3.61, "B4": 4.75},
+}
+
+#: Dimensionless diffusion coefficient used throughout §5–6 (after Maguire et al. 2024).
+D0 = 0.04
+
+#: Fit-point spacing in units of d^s (§6): 3 d^s at R = 3, 5 d^s at R = 6.
+FIT_SPACING = {3: 3.0, 6: 5.0}
+
+#: Mass of flowing grains per unit planar area, in rho_* d^s (Table 2 caption).
+MASS_PER_AREA = 60.0
+
+#: Appendix B coarse-graining widths (in d^s, for a size ratio R): fine 0.2 d^s, broad 0.8 d^l.
+C_FINE = 0.2
+
+
+def c_broad(R: float) -> float:
+    """Broad coarse-graining width 0.8 d^l in units of d^s (Appendix B)."""
+    return 0.8 * R
+
+
+PHIBARS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+#: Appendix A, Table 2: (R, phibar, theta in degrees). phibar = None stands for 1^- (a single intruder).
+TABLE2: tuple[tuple[float, float | None, float], ...] = (
+    ((2, 0.7, 25),)
+    + tuple((R, pb, 25) for R in (3, 6) for pb in PHIBARS)
+    + ((4, 0.8, 25), (4, 0.9, 25), (4, None, 25), (5, 0.8, 25), (7, 0.5, 25), (7, 0.6, 25))
+    + tuple((R, 0.7, 25) for R in (5.2, 5.4, 5.6))
+    + tuple((R, None, 25) for R in (3.6, 3.8, 4, 4.2, 4.4, 4.6, 4.8))
+    + tuple((3, pb, 23) for pb in (0.2, 0.4, 0.7))
+    + tuple((3, pb, 27) for pb in (0.3, 0.6, 0.8))
+    + tuple((6, pb, 23) for pb in (0.1, 0.2, 0.9))
+    + tuple((6, pb, 27) for pb in (0.2, 0.5, 0.7))
+)
+
+#: Lees–Edwards runs (§3.2, Appendix A): R = 6, phi_s = 0.5, solids fraction Phi.
+LEES_EDWARDS_PHI = (0.54, 0.57, 0.60, 0.63)
+
+#: §3.1 layering ranges of local phi_s, by R.
+LAYERING_RANGE = {6: (0.28, 0.86), 3: (0.32, 0.76)}
