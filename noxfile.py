@@ -17,7 +17,7 @@ PY = "3.11"
 
 def _install(session: nox.Session) -> None:
     session.install("--require-hashes", "-r", "environment.lock")
-    session.install("--no-deps", "--no-build-isolation", "-e", ".")
+    session.install("--no-deps", "--no-build-isolation", ".")
 
 
 @nox.session(python=PY)

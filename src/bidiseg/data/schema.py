@@ -1,0 +1,103 @@
+"""The archive's dataset schemas (documented in data/README.md), validated on every load and write.
+
+Units are in the paper's scales: lengths in d^s, times in (d^s/g)^(1/2) (chute) or 1/gammadot (shear),
+velocities in (g d^s)^(1/2).
+"""
+
+from __future__ import annotations
+
+import xarray as xr
+
+LENGTH, TIME, VELOCITY, ONE = "d^s", "(d^s/g)^(1/2)", "(g d^s)^(1/2)", "1"
+
+#: name -> {"vars": {var: (dims, units, long_name)}, "coords": {coord: (units, long_name)}, "attrs": [...]}
+SCHEMAS: dict[str, dict] = {
+    "profiles": {
+        "vars": {
+            "phi_s": (("phibar", "z"), ONE, "small-particle concentration phi^s (B2), time-averaged"),
+            "Phi": (("phibar", "z"), ONE, "total solids volume fraction Phi = Phi^s + Phi^l (B1)"),
+            "u": (("phibar", "z"), VELOCITY, "down-slope velocity u (B5), time-averaged"),
+            "h": (("phibar",), LENGTH, "free-surface height: time-averaged Phi falls below 0.1 (Appendix B)"),
+        },
+        "coords": {"phibar": (ONE, "bulk small-particle fraction phibar^s"), "z": (LENGTH, "slope-normal height above the base")},
+        "attrs": ["R", "theta", "c", "base_offset"],
+    },
+    "spacetime": {
+        "vars": {
+            "phi_s": (("t", "z"), ONE, "small-particle concentration phi^s(t, z) at fine coarse-graining"),
+            "u": (("t", "z"), VELOCITY, "down-slope velocity u(t, z)"),
+        },
+        "coords": {"t": (TIME, "time"), "z": (LENGTH, "slope-normal / velocity-gradient coordinate")},
+        "attrs": ["R", "c"],
+    },
+    "rdf": {
+        "vars": {"g": (("state", "r"), ONE, "large-pair radial distribution function g(r) (3.1)")},
+        "coords": {"r": (LENGTH, "pair separation r"), "state": ("", "which state (e.g. strain window)")},
+        "attrs": ["R", "dr", "n_snapshots", "window"],
+    },
+    "field2d": {
+        "vars": {"phi_s": (("y", "z"), ONE, "small-particle concentration phi^s(y, z) (B3, B4)")},
+        "coords": {"y": (LENGTH, "cross-flow / vorticity coordinate"), "z": (LENGTH, "velocity-gradient coordinate")},
+        "attrs": ["R", "c"],
+    },
+    "snapshots": {
+        "vars": {
+            "x": (("particle",), LENGTH, "x position"),
+            "y": (("particle",), LENGTH, "y position"),
+            "z": (("particle",), LENGTH, "z position"),
+            "d": (("particle",), LENGTH, "diameter"),
+            "species": (("particle",), ONE, "0 = small, 1 = large"),
+        },
+        "coords": {},
+        "attrs": ["R", "Lx", "Ly"],
+    },
+}
+
+PROVENANCE_COMMON = ["source", "bidiseg_version"]
+PROVENANCE_REGENERATED = ["scene", "tier", "lammps_version", "deck_hash", "seeds", "ranks", "threads"]
+
+
+class SchemaError(ValueError):
+    """A dataset does not match its schema; the message names the variable."""
+
+
+def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
+    if name not in SCHEMAS:
+        raise SchemaError(f"unknown dataset {name!r}; known: {sorted(SCHEMAS)}")
+    sch = SCHEMAS[name]
+    for var, (dims, units, _) in sch["vars"].items():
+        if var not in ds.variables:
+            raise SchemaError(f"{name}: missing variable {var!r}")
+        if tuple(ds[var].dims) != tuple(dims):
+            raise SchemaError(f"{name}: variable {var!r} has dims {ds[var].dims}, expected {dims}")
+        if ds[var].attrs.get("units") != units:
+            raise SchemaError(f"{name}: variable {var!r} has units {ds[var].attrs.get('units')!r}, expected {units!r}")
+    for coord, (units, _) in sch["coords"].items():
+        if coord not in ds.coords:
+            raise SchemaError(f"{name}: missing coordinate {coord!r}")
+        if units and ds[coord].attrs.get("units") != units:
+            raise SchemaError(f"{name}: coordinate {coord!r} has units {ds[coord].attrs.get('units')!r}, expected {units!r}")
+    for a in sch["attrs"] + PROVENANCE_COMMON:
+        if a not in ds.attrs:
+            raise SchemaError(f"{name}: missing attribute {a!r}")
+    if ds.attrs["source"] not in ("zenodo", "regenerated"):
+        raise SchemaError(f"{name}: attribute 'source' must be 'zenodo' or 'regenerated', got {ds.attrs['source']!r}")
+    if ds.attrs["source"] == "regenerated":
+        for a in PROVENANCE_REGENERATED:
+            if a not in ds.attrs:
+                raise SchemaError(f"{name}: regenerated data must carry provenance attribute {a!r}")
+    return ds
+
+
+def annotate(ds: xr.Dataset, name: str) -> xr.Dataset:
+    """Put the schema's units and long names on every variable and coordinate (CF style)."""
+    sch = SCHEMAS[name]
+    for var, (_, units, long_name) in sch["vars"].items():
+        if var in ds.variables:
+            ds[var].attrs.update(units=units, long_name=long_name)
+    for coord, (units, long_name) in sch["coords"].items():
+        if coord in ds.coords:
+            ds[coord].attrs.update(units=units, long_name=long_name)
+    ds.attrs["dataset"] = name
+    ds.attrs.setdefault("Conventions", "CF-1.8")
+    return ds

@@ -1,0 +1,108 @@
+"""Reading and writing archive files: atomic netCDF writes, sha256 registry, verified reads."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import xarray as xr
+
+from .schema import annotate, validate
+
+
+class HashMismatch(ValueError):
+    """A file's sha256 differs from the registry's."""
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_dataset(ds: xr.Dataset, name: str, path: Path) -> Path:
+    """Validate against the schema and write netCDF4 (h5netcdf) atomically: temp file, fsync, rename."""
+    ds = validate(annotate(ds, name), name)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf", invalid_netcdf=False)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def read_dataset(path: Path, name: str, expected_sha256: str | None = None) -> xr.Dataset:
+    """Read a file, checking its hash (if given) before parsing and its schema after."""
+    path = Path(path)
+    if expected_sha256 is not None:
+        got = sha256(path)
+        if got != expected_sha256:
+            raise HashMismatch(f"{path}: sha256 {got} does not match the registry ({expected_sha256}); "
+                               "the file is corrupt or was changed: restore it or run `bidiseg data verify`")
+    try:
+        ds = xr.load_dataset(path, engine="h5netcdf")
+    except OSError as err:
+        raise ValueError(f"{path}: not a readable netCDF file ({err})") from err
+    return validate(ds, name)
+
+
+class Registry:
+    """``data/registry.txt`` (pooch format: ``file sha256:hex``) and ``data/index.json`` (what each file holds)."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+        self.reg_path = self.root / "registry.txt"
+        self.index_path = self.root / "index.json"
+
+    def hashes(self) -> dict[str, str]:
+        if not self.reg_path.exists():
+            return {}
+        out = {}
+        for line in self.reg_path.read_text().splitlines():
+            if line.strip() and not line.startswith("#"):
+                f, h = line.split()
+                out[f] = h.split(":", 1)[1]
+        return out
+
+    def entries(self) -> list[dict]:
+        return json.loads(self.index_path.read_text()) if self.index_path.exists() else []
+
+    def add(self, rel: str, name: str, selectors: dict, source: str) -> None:
+        hashes = self.hashes()
+        hashes[rel] = sha256(self.root / rel)
+        entries = [e for e in self.entries() if e["file"] != rel]
+        entries.append({"file": rel, "dataset": name, "selectors": selectors, "source": source})
+        entries.sort(key=lambda e: e["file"])
+        _atomic_text(self.reg_path, "".join(f"{f} sha256:{h}\n" for f, h in sorted(hashes.items())))
+        _atomic_text(self.index_path, json.dumps(entries, indent=1) + "\n")
+
+    def find(self, name: str, selectors: dict) -> list[dict]:
+        def match(e: dict) -> bool:
+            return e["dataset"] == name and all(
+                _same(e["selectors"].get(k), v) for k, v in selectors.items() if v is not None
+            )
+
+        return [e for e in self.entries() if match(e)]
+
+
+def _same(a, b) -> bool:
+    try:
+        return abs(float(a) - float(b)) < 1e-9
+    except (TypeError, ValueError):
+        return a == b
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

@@ -1,0 +1,91 @@
+"""The paper's DEM runs (Appendix A, Table 2, and the Lees–Edwards runs of §3.2) at each fidelity tier.
+
+Tiers trade accuracy for wall time; what each costs is measured, not assumed (the book's "What DEM accuracy
+costs" page).  ``paper`` is Appendix A: 12 x 8 d^l boxes, 60 rho d^s per area, t_c = 0.005 (a cluster job).
+``laptop`` is ~1 h per chute scene on 2 cores.  ``mini`` is what this project's shipped archive was made at
+so far: thin boxes, a third of the paper's depth and a 8x softer contact (t_c = 0.04, still 1/25 of the shear
+time).  ``smoke`` runs in CI (< 3 min per scene) and only checks directions.
+"""
+
+from __future__ import annotations
+
+from . import scene as S
+from .. import paper
+
+#: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
+TIERS: dict[str, dict] = {
+    "smoke": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0,
+              "steady": S.Steady(window=20.0, t_min=40.0, t_max=60.0), "samples": (3, 10.0)},
+    "mini": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0,
+             "steady": S.Steady(window=100.0, t_min=300.0, t_max=500.0), "samples": (10, 20.0)},
+    "laptop": {"box": ((6, 4), (5, 3)), "mass": 60.0, "t_c": 0.02, "settle": 30.0,
+               "steady": S.Steady(window=100.0, t_min=400.0, t_max=2500.0), "samples": (10, 100.0)},
+    "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
+              "steady": S.Steady(window=100.0, t_min=400.0, t_max=5000.0), "samples": (10, 100.0)},
+}
+
+#: Lees–Edwards boxes per tier (in d^l) and the simulated strain
+SHEAR_TIERS: dict[str, dict] = {
+    "smoke": {"box": (6, 3, 4), "t_c": 0.005, "strain": 4.0, "samples": (4, 1.0)},
+    "mini": {"box": (12, 4, 6), "t_c": 0.0025, "strain": 80.0, "samples": (29, 0.5)},
+    "laptop": {"box": (24, 6, 8), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
+    "paper": {"box": (48, 10, 12), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
+}
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1, **outputs) -> S.Scene:
+    """One inclined-plane run of Table 2 (phibar None = a single large intruder, 1^-)."""
+    t = TIERS[tier]
+    Lx, Ly = t["box"][0] if R < 4 else t["box"][1]
+    n, every = t["samples"]
+    name = f"chute_R{_fmt(R)}_" + ("intruder" if phibar is None else f"phi{_fmt(phibar)}") + f"_th{_fmt(theta)}"
+    return S.Scene(
+        name=name,
+        flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"]),
+        particles=S.ParticleSet(R=R, phibar=phibar if phibar is not None else 0.999, mass_per_area=t["mass"],
+                                intruder=phibar is None),
+        contact=S.Contact(t_c=t["t_c"]),
+        outputs=S.Outputs(n_samples=n, sample_every=every, **outputs),
+        steady=t["steady"],
+        tier=tier,
+        seed=seed,
+    )
+
+
+def shear(Phi: float, tier: str, seed: int = 1) -> S.Scene:
+    """A Lees–Edwards run of §3.2: R = 6, phi_s = 0.5, monodisperse large, +-10 % small, Phi given."""
+    t = SHEAR_TIERS[tier]
+    Lx, Ly, Lz = t["box"]
+    n, every = t["samples"]
+    return S.Scene(
+        name=f"shear_R6_Phi{_fmt(Phi)}",
+        flow=S.SimpleShear(gammadot=1.0, Lx=Lx, Ly=Ly, Lz=Lz),
+        particles=S.ParticleSet(R=6, phibar=0.5, mass_per_area=None, solids_fraction=Phi, poly_l=0.0),
+        contact=S.Contact(t_c=t["t_c"]),
+        outputs=S.Outputs(spacetime=True, spacetime_every=every, rdf=True, snapshots=True, n_samples=n,
+                          sample_every=every),
+        steady=S.Steady(window=1.0, t_min=0.0, t_max=t["strain"]),
+        tier=tier,
+        seed=seed,
+    )
+
+
+def catalogue(tier: str) -> dict[str, S.Scene]:
+    """Every run of Table 2 and the Lees–Edwards runs, at one tier."""
+    if tier not in TIERS:
+        raise ValueError(f"tier must be one of {sorted(TIERS)}, got {tier!r}")
+    out: dict[str, S.Scene] = {}
+    for R, pb, th in paper.TABLE2:
+        extra = {"spacetime": True} if (R, pb, th) == (6, 0.4, 25) else {}
+        if pb == 0.7 and th == 25:
+            extra["snapshots"] = True
+        sc = chute(R, pb, th, tier, **extra)
+        out[sc.name] = sc
+    for Phi in paper.LEES_EDWARDS_PHI:
+        sc = shear(Phi, tier)
+        out[sc.name] = sc
+    return out

@@ -1,0 +1,147 @@
+"""From finished runs to archive datasets: coarse-graining the dumps (Appendix B) with full provenance.
+
+Per chute run: z is measured from the top of the frozen base (95th percentile of z_i + d_i/2 over base
+grains); the steady profile is the average of Phi^s, Phi^l over the sampled snapshots at c = 0.8 d^l (and
+the fine c = 0.2 d^s); h is where the averaged Phi falls below 0.1; values below 1.5 d^l (the paper's
+base offset) and above h are NaN.  A series (one R, theta, tier) is assembled into the ``profiles`` schema.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .. import __version__, coarse
+from .. import data
+from .scene import Scene
+
+DZ = 0.1  # profile grid spacing, d^s
+
+
+def read_dump(path: Path) -> dict[str, np.ndarray]:
+    """A LAMMPS ``write_dump custom`` text file -> columns by name (plus the box bounds)."""
+    with open(path) as fh:
+        lines = fh.readlines()
+    i_box = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS"))
+    bounds = np.array([[float(v) for v in lines[i_box + k].split()[:2]] for k in (1, 2, 3)])
+    i_atoms = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
+    cols = lines[i_atoms].split()[2:]
+    data = np.loadtxt(lines[i_atoms + 1 :], ndmin=2)
+    out = {c: data[:, k] for k, c in enumerate(cols)}
+    out["_box"] = bounds
+    return out
+
+
+def run_info(run_dir: Path) -> tuple[Scene, dict, dict]:
+    scene = Scene.from_spec(json.loads((run_dir / "scene.json").read_text()))
+    state = json.loads((run_dir / "state.json").read_text())
+    prov = json.loads((run_dir / "provenance.json").read_text())
+    if state.get("stage") != "done":
+        raise RuntimeError(f"{run_dir} has not finished (stage {state.get('stage')})")
+    return scene, state, prov
+
+
+def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
+    """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run (c defaults to 0.8 d^l)."""
+    scene, state, _ = run_info(run_dir)
+    R = scene.particles.R
+    c = 0.8 * R if c is None else c
+    base = read_dump(run_dir / "dumps" / "base.txt")
+    base_top = float(np.percentile(base["z"] + base["diameter"] / 2, 95))
+    samples = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    if not samples:
+        raise RuntimeError(f"{run_dir}: no sample dumps")
+    Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
+    zmax = max(float(read_dump(s)["z"].max()) for s in samples[:1]) - base_top + 3 * c + 2 * R
+    z = np.arange(0.0, zmax, DZ)
+    profs, us = [], []
+    for s in samples:
+        d = read_dump(s)
+        zi = d["z"] - base_top
+        sp = (d["type"] == 2).astype(float)
+        profs.append(coarse.profile_1d(zi, d["diameter"], sp, Lx, Ly, z, c))
+        if "vx" in d:
+            us.append(coarse.velocity_1d(zi, d["diameter"], d["vx"], Lx, Ly, z, c))
+    avg = coarse.time_average(profs)
+    h = coarse.free_surface(z, avg.Phi, 0.1)
+    phi_s = avg.phi_s
+    valid = (z >= 1.5 * R) & (z <= h)
+    phi_s = np.where(valid, phi_s, np.nan)
+    if us:
+        us_arr = np.array(us)
+        n_ok = np.sum(np.isfinite(us_arr), axis=0)
+        u = np.where(n_ok > 0, np.nansum(us_arr, axis=0) / np.maximum(n_ok, 1), np.nan)
+    else:
+        u = np.full_like(z, np.nan)
+    return xr.Dataset(
+        {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", np.where(z <= h, u, np.nan)), "h": h},
+        coords={"z": z},
+        attrs={"base_top": base_top, "c": c, "n_samples": len(samples), "steady_at": state.get("steady_at"),
+               "wall_seconds": state["wall"], "n_atoms": state["n_atoms"]},
+    )
+
+
+def series(run_dirs: list[Path]) -> xr.Dataset:
+    """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance."""
+    infos = [run_info(d) for d in run_dirs]
+    scenes = [i[0] for i in infos]
+    R, theta, tier = scenes[0].particles.R, scenes[0].flow.theta, scenes[0].tier
+    if any((s.particles.R, s.flow.theta, s.tier) != (R, theta, tier) for s in scenes):
+        raise ValueError("a series must share R, theta and tier (never mix tiers silently)")
+    profs = [chute_profile(d) for d in run_dirs]
+    nz = max(len(p.z) for p in profs)
+    z = np.arange(nz) * DZ
+    order = np.argsort([s.particles.phibar for s in scenes])
+
+    def stack(var: str) -> np.ndarray:
+        out = np.full((len(profs), nz), np.nan)
+        for k, j in enumerate(order):
+            v = profs[j][var].values
+            out[k, : len(v)] = v
+        return out
+
+    phibar = np.array([scenes[j].particles.phibar for j in order])
+    launch = [infos[j][2]["launches"][-1] for j in order]
+    ds = xr.Dataset(
+        {"phi_s": (("phibar", "z"), stack("phi_s")), "Phi": (("phibar", "z"), stack("Phi")),
+         "u": (("phibar", "z"), stack("u")), "h": ("phibar", np.array([float(profs[j]["h"]) for j in order]))},
+        coords={"phibar": phibar, "z": z},
+        attrs={
+            "R": R, "theta": theta, "c": 0.8 * R, "base_offset": 1.5 * R,
+            "source": "regenerated", "tier": tier,
+            "scene": json.dumps({f"{scenes[j].particles.phibar:g}": f"{scenes[j].name}-{scenes[j].key()}" for j in order}),
+            "lammps_version": launch[0]["lammps_version"],
+            "deck_hash": json.dumps({f"{scenes[j].particles.phibar:g}": launch[k]["deck_hash"] for k, j in enumerate(order)}),
+            "seeds": json.dumps([scenes[j].seed for j in order]),
+            "ranks": json.dumps([lc["ranks"] for lc in launch]),
+            "threads": json.dumps([lc["threads"] for lc in launch]),
+            "steady_detected_at": json.dumps([profs[j].attrs["steady_at"] for j in order]),
+            "wall_seconds": json.dumps([round(profs[j].attrs["wall_seconds"], 1) for j in order]),
+            "n_atoms": json.dumps([profs[j].attrs["n_atoms"] for j in order]),
+            "bidiseg_version": __version__,
+            "title": f"Steady phi_s(z) profiles, R = {R:g}, theta = {theta:g} deg, regenerated at tier {tier!r}",
+            "note": "Regenerated by bidiseg with LAMMPS; NOT the paper's data (see the paper's Zenodo record).",
+        },
+    )
+    return ds
+
+
+def store_series(run_dirs: list[Path], root: Path | None = None) -> Path:
+    """Assemble a series and save it into the archive as ``{tier}/profiles_R{R}_theta{theta}.nc``."""
+    ds = series(run_dirs)
+    R, theta, tier = ds.attrs["R"], ds.attrs["theta"], ds.attrs["tier"]
+    rel = f"{tier}/profiles_R{R:g}_theta{theta:g}.nc"
+    return data.save(ds, "profiles", rel, {"R": R, "theta": theta, "tier": tier}, root)
+
+
+def make_products(run_dir: Path) -> list[Path]:
+    """Per-run product: the coarse-grained profile, written next to the dumps (profile.nc)."""
+    ds = chute_profile(Path(run_dir))
+    out = Path(run_dir) / "profile.nc"
+    tmp = out.with_name(".profile.nc.tmp")
+    ds.to_netcdf(tmp, engine="h5netcdf")
+    tmp.replace(out)
+    return [out]

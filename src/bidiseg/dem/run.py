@@ -1,0 +1,105 @@
+"""Running a scene: the worker in a subprocess, a progress bar in simulated time with an ETA from the
+measured throughput, and resume after an interrupt (the worker restarts from its last restart file)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+from tqdm import tqdm
+
+from .engine import environment, launch_line
+from .scene import InclinedPlane, Scene
+
+
+def run_dir(scene: Scene, root: Path) -> Path:
+    return Path(root) / f"{scene.name}-{scene.tier}-{scene.key()}"
+
+
+def expected_time(scene: Scene) -> float:
+    """Upper bound of the simulated time (settle + t_max + sampling), for the progress bar."""
+    o = scene.outputs
+    if isinstance(scene.flow, InclinedPlane):
+        return scene.flow.settle_time + scene.steady.t_max + o.n_samples * o.sample_every
+    return 20.0 + scene.steady.t_max
+
+
+def state(scene: Scene, root: Path) -> dict | None:
+    p = run_dir(scene, root) / "state.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _record_launch(d: Path, scene: Scene, ranks: int, threads: int) -> None:
+    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads) to provenance.json."""
+    import datetime
+
+    from .. import __version__
+    from .deck import deck_hash
+    from .engine import lammps_version
+
+    p = d / "provenance.json"
+    prov = json.loads(p.read_text()) if p.exists() else {"launches": []}
+    prov["launches"].append({
+        "deck_hash": deck_hash(scene), "lammps_version": lammps_version(), "bidiseg_version": __version__,
+        "ranks": ranks, "threads": threads, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "launch_line": " ".join(launch_line(ranks, [str(d), "--threads", str(threads)])),
+    })
+    tmp = p.with_suffix(".tmp")
+    tmp.write_text(json.dumps(prov, indent=1))
+    tmp.replace(p)
+
+
+def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progress: bool = True,
+               max_seconds: float | None = None) -> Path:
+    """Run (or resume) ``scene`` under ``root``; return its run directory once the worker has finished.
+
+    ``max_seconds`` stops the worker after that much wall time (its last restart survives: run again to resume).
+    """
+    d = run_dir(scene, root)
+    d.mkdir(parents=True, exist_ok=True)
+    spec = scene.spec()
+    sj = d / "scene.json"
+    if sj.exists():
+        if json.loads(sj.read_text()) != spec:
+            raise RuntimeError(f"{sj} holds a different scene (hash collision?): remove {d} to start afresh")
+    else:
+        tmp = sj.with_suffix(".tmp")
+        tmp.write_text(json.dumps(spec, indent=1, sort_keys=True))
+        tmp.replace(sj)
+    st = state(scene, root)
+    if st and st.get("stage") == "done":
+        return d
+    _record_launch(d, scene, ranks, threads)
+    cmd = launch_line(ranks, [str(d), "--threads", str(threads)])
+    total = expected_time(scene)
+    bar = tqdm(total=round(total), unit="t", desc=scene.name, disable=not progress, dynamic_ncols=True)
+    errlog = open(d / "worker.err", "a")
+    proc = subprocess.Popen(cmd, env=environment(threads), stdout=subprocess.PIPE, stderr=errlog, text=True)
+    import time
+
+    t_start = time.monotonic()
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            try:
+                msg = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            bar.n = min(round(msg["t"]), bar.total)
+            bar.set_postfix(stage=msg["stage"], Matom_steps_s=f"{msg['rate'] / 1e6:.1f}")
+            bar.refresh()
+            if max_seconds is not None and time.monotonic() - t_start > max_seconds:
+                proc.terminate()
+                break
+        rc = proc.wait()
+    finally:
+        bar.close()
+        errlog.close()
+    st = state(scene, root)
+    if max_seconds is not None and (st is None or st.get("stage") != "done"):
+        return d
+    if rc != 0 or st is None or st.get("stage") != "done":
+        tail = (d / "worker.err").read_text()[-2000:]
+        raise RuntimeError(f"LAMMPS worker for {scene.name} failed (exit {rc}):\n{tail}")
+    return d

@@ -1,0 +1,63 @@
+"""Layer classification of §3.1.
+
+A minimum of the fine (c = 0.2 d^s) phi_s profile is a large-particle layer when (i) its amplitude to both
+adjacent maxima exceeds 0.3 and (ii) the separation to a neighbouring such minimum lies in
+d^l <= dz <= 1.5 d^l.  "Adjacent maxima" are taken as scipy's peak prominence (the higher of the two
+side maxima reached before a deeper minimum), so noise spikes below the threshold neither count as layers
+nor hide one.  A minimum at the domain edge has no maximum on one side and is never a layer; an isolated
+qualifying minimum (a single layer) fails (ii), which needs successive minima.  The concentration of a
+layer is the broad (c = 0.8 d^l) profile at its height.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.signal import find_peaks
+
+__all__ = ["Layers", "classify", "layering_range"]
+
+
+@dataclass
+class Layers:
+    z: NDArray  # heights of the layers (minima of phi_s fine)
+    spacing: NDArray  # distance to the next layer above (NaN for the top one)
+    phi_s: NDArray  # broad-profile phi_s at each layer
+    candidates: NDArray  # minima passing (i) only
+
+
+def classify(
+    z: ArrayLike, phi_s_fine: ArrayLike, phi_s_broad: ArrayLike, d_l: float, amplitude: float = 0.3
+) -> Layers:
+    z, fine, broad = (np.asarray(a, dtype=float) for a in (z, phi_s_fine, phi_s_broad))
+    if z.ndim != 1 or fine.shape != z.shape or broad.shape != z.shape:
+        raise ValueError("z, phi_s_fine and phi_s_broad must be 1-D arrays of equal length")
+    if not (np.isfinite(d_l) and d_l > 0):
+        raise ValueError(f"d_l must be finite and > 0, got {d_l!r}")
+    if np.any(np.diff(z) <= 0):
+        raise ValueError("z must be strictly increasing")
+    ok = np.isfinite(fine)
+    # NaN (no material) breaks the profile: classify the finite part only
+    zf, ff = z[ok], fine[ok]
+    if len(zf) < 3:
+        return Layers(np.array([]), np.array([]), np.array([]), np.array([]))
+    idx, _ = find_peaks(-ff, prominence=amplitude)
+    cand = zf[idx]
+    dz = np.diff(cand)
+    good_pair = (dz >= d_l - 1e-12) & (dz <= 1.5 * d_l + 1e-12)
+    is_layer = np.zeros(len(cand), dtype=bool)
+    is_layer[:-1] |= good_pair
+    is_layer[1:] |= good_pair
+    zl = cand[is_layer]
+    spacing = np.append(np.diff(zl), np.nan) if len(zl) else np.array([])
+    return Layers(zl, spacing, np.interp(zl, z[np.isfinite(broad)], broad[np.isfinite(broad)]), cand)
+
+
+def layering_range(results: list[Layers]) -> tuple[float, float]:
+    """Range of local (broad) phi_s over which layers occur, across a set of runs (§3.1)."""
+    vals = np.concatenate([r.phi_s for r in results if len(r.phi_s)]) if results else np.array([])
+    if len(vals) == 0:
+        raise ValueError("no layers in any run")
+    return float(vals.min()), float(vals.max())

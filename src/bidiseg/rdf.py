@@ -1,0 +1,161 @@
+r"""Large-pair radial distribution function, eq (3.1): g(r) = N(r) / (n^l 4 pi r^2 dr).
+
+Boxes: fully periodic, including sheared (triclinic) Lees–Edwards cells with tilt (LAMMPS vectors
+a = (Lx, 0, 0), b = (xy, Ly, 0), c = (xz, yz, Lz)); and the chute slab (periodic in x and y, bounded
+by the base and the free surface in z).
+
+Pairs come from scipy's cKDTree, in double precision: orthogonal periodic boxes use its toroidal
+``boxsize``; tilted cells and slabs add the periodic images that can lie within r_max of the cell.
+Normalisation: n^l = N / V over the sampled volume and the ideal count N (N - 1)/V x shell volume
+(freud's ``finite_size`` mode); ``shell="exact"`` uses 4/3 pi (r2^3 - r1^3) (as freud),
+``shell="paper"`` uses 4 pi r^2 dr at the bin centre (as 3.1).  In the slab the shells of particles near the
+base or the surface are cut: by Archimedes' hat-box theorem the fraction of a sphere's surface between two
+planes equals the fraction of its height between them, so each reference particle's ideal count is scaled
+by ``(min(z_hi, z_i + r) - max(z_lo, z_i - r)) / 2r`` - no edge bias, no guard layer discarded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+__all__ = ["RDF", "compute", "pair_distances"]
+
+
+@dataclass
+class RDF:
+    r: NDArray  # bin centres
+    edges: NDArray
+    g: NDArray
+    counts: NDArray  # ordered pair counts per bin, summed over frames
+    n_frames: int
+
+
+def _cell(box: dict) -> tuple[NDArray, NDArray]:
+    """Cell matrix (rows a, b, c) and origin of a LAMMPS-style box dict."""
+    H = np.array([[box["Lx"], 0.0, 0.0], [box.get("xy", 0.0), box["Ly"], 0.0],
+                  [box.get("xz", 0.0), box.get("yz", 0.0), box["Lz"]]])
+    origin = np.array([box.get("xlo", 0.0), box.get("ylo", 0.0), box.get("zlo", 0.0)])
+    return H, origin
+
+
+def _tilted(box: dict) -> bool:
+    return any(box.get(k, 0.0) != 0.0 for k in ("xy", "xz", "yz"))
+
+
+def _check(pos: NDArray, box: dict, r_max: float) -> NDArray:
+    pos = np.asarray(pos, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError("positions must have shape (N, 3)")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions must be finite")
+    if not (np.isfinite(r_max) and r_max > 0):
+        raise ValueError(f"r_max must be finite and > 0, got {r_max!r}")
+    H, origin = _cell(box)
+    frac = (pos - origin) @ np.linalg.inv(H)
+    if np.any((frac < -1e-9) | (frac > 1 + 1e-9)):
+        raise ValueError("particles outside the box: wrap positions into the (tilted) cell first")
+    return pos
+
+
+def _ghosts(pos: NDArray, box: dict, r_max: float) -> NDArray:
+    """Periodic images that can lie within r_max of the cell.  A fractional coordinate changes by at most
+    distance / (perpendicular width), so it suffices to keep images whose fractional coordinates are within
+    r_max / width of [0, 1] on each periodic axis."""
+    H, origin = _cell(box)
+    frac = (pos - origin) @ np.linalg.inv(H)
+    vol = abs(np.linalg.det(H))
+    widths = vol / np.linalg.norm(np.cross(H[[1, 2, 0]], H[[2, 0, 1]]), axis=1)
+    periodic = np.array(box.get("periodic", (True, True, True)))
+    if np.any(2 * r_max > widths[periodic]):
+        raise ValueError("r_max must be at most half the perpendicular widths of the periodic box")
+    w = r_max / widths
+    out = []
+    offs = [(-1, 0, 1) if p else (0,) for p in periodic]
+    for i in offs[0]:
+        for j in offs[1]:
+            for k in offs[2]:
+                if (i, j, k) == (0, 0, 0):
+                    continue
+                f = frac + np.array([i, j, k])
+                keep = np.all(((f >= -w) & (f <= 1 + w)) | ~periodic, axis=1)
+                out.append(f[keep] @ H + origin)
+    return np.vstack(out) if out else np.zeros((0, 3))
+
+
+def pair_distances(pos: ArrayLike, box: dict, r_max: float) -> tuple[NDArray, NDArray]:
+    """(distances, weights) of the ordered pairs i != j closer than r_max, nearest images included.
+
+    Each returned distance stands for ``weight`` ordered pairs (2 for a pair found once as i < j, 1 for a
+    particle-image pair, which is found once from each end)."""
+    pos = _check(pos, box, r_max)
+    if not _tilted(box) and all(box.get("periodic", (True, True, True))):
+        H, origin = _cell(box)
+        L = np.diag(H).copy()
+        if 2 * r_max > L.min():
+            raise ValueError("r_max must be at most half the periodic box lengths")
+        p = np.mod(pos - origin, L)
+        pairs = cKDTree(p, boxsize=L).query_pairs(r_max, output_type="ndarray")
+        d = p[pairs[:, 0]] - p[pairs[:, 1]]
+        d -= L * np.round(d / L)
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        return dist, np.full(len(dist), 2.0)
+    tree = cKDTree(pos)
+    inner = tree.query_pairs(r_max, output_type="ndarray")
+    d_in = np.linalg.norm(pos[inner[:, 0]] - pos[inner[:, 1]], axis=1)
+    ghosts = _ghosts(pos, box, r_max)
+    if len(ghosts) == 0:
+        return d_in, np.full(len(d_in), 2.0)
+    d_out = tree.sparse_distance_matrix(cKDTree(ghosts), r_max, output_type="ndarray")["v"]
+    return np.concatenate([d_in, d_out]), np.concatenate([np.full(len(d_in), 2.0), np.ones(len(d_out))])
+
+
+def compute(
+    frames: ArrayLike | list,
+    box: dict | list[dict],
+    r_max: float,
+    dr: float = 0.01,
+    shell: str = "paper",
+    slab: tuple[float, float] | None = None,
+) -> RDF:
+    """g(r) of one (N, 3) array of positions, or time-averaged over a list of frames (with one box or a
+    box per frame).  ``slab=(z_lo, z_hi)`` selects the chute normalisation (periodic in x and y only)."""
+    if shell not in ("paper", "exact"):
+        raise ValueError("shell must be 'paper' or 'exact'")
+    if not (np.isfinite(dr) and dr > 0):
+        raise ValueError(f"dr must be finite and > 0, got {dr!r}")
+    frames = [np.asarray(frames, float)] if np.ndim(frames) == 2 else [np.asarray(f, float) for f in frames]
+    boxes = box if isinstance(box, list) else [box] * len(frames)
+    edges = np.arange(0.0, r_max + 0.5 * dr, dr)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    if shell == "exact":
+        shell_vol = 4 / 3 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
+    else:
+        shell_vol = 4 * np.pi * centres**2 * dr
+    counts = np.zeros(len(centres))
+    ideal = np.zeros(len(centres))
+    for pos, bx in zip(frames, boxes):
+        if len(pos) < 2:
+            raise ValueError("need at least two particles for g(r)")
+        if slab is not None:
+            bx = dict(bx, periodic=(True, True, False))
+        d, w = pair_distances(pos, bx, float(edges[-1]))
+        counts += np.histogram(d, bins=edges, weights=w)[0]
+        N = len(pos)
+        if slab is None:
+            V = bx["Lx"] * bx["Ly"] * bx["Lz"]
+            ideal += N * (N - 1) / V * shell_vol
+        else:
+            z_lo, z_hi = slab
+            if not z_hi > z_lo:
+                raise ValueError("slab must be (z_lo, z_hi) with z_hi > z_lo")
+            V = bx["Lx"] * bx["Ly"] * (z_hi - z_lo)
+            zi = pos[:, 2][:, None]
+            frac = (np.minimum(z_hi, zi + centres) - np.maximum(z_lo, zi - centres)) / (2 * centres)
+            ideal += (N - 1) / V * shell_vol * np.clip(frac, 0, 1).sum(axis=0)
+    g = np.zeros_like(counts)
+    np.divide(counts, ideal, out=g, where=ideal > 0)
+    return RDF(centres, edges, g, counts, len(frames))

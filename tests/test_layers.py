@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+
+from bidiseg import layers
+
+DL = 6.0
+Z = np.arange(0, 60, 0.05)
+
+
+def layered(centres, depth=0.8, width=0.6, base=0.9):
+    phi = np.full_like(Z, base)
+    for c in centres:
+        phi -= depth * np.exp(-0.5 * ((Z - c) / width) ** 2)
+    return phi
+
+
+def test_known_layers_are_found_with_spacing_and_broad_phi():
+    centres = [10.0, 17.0, 24.0, 31.0]  # 7 d^s apart = d^l + d^s
+    res = layers.classify(Z, layered(centres), np.full_like(Z, 0.5), DL)
+    np.testing.assert_allclose(res.z, centres, atol=0.05)
+    np.testing.assert_allclose(res.spacing[:-1], 7.0, atol=0.1)
+    assert np.all(res.phi_s == 0.5)
+
+
+def test_spacing_outside_dl_to_1p5dl_is_rejected():
+    res = layers.classify(Z, layered([10.0, 20.0]), np.full_like(Z, 0.5), DL)  # 10 > 1.5 d^l = 9
+    assert len(res.z) == 0 and len(res.candidates) == 2
+    res = layers.classify(Z, layered([10.0, 14.0]), np.full_like(Z, 0.5), DL)  # 4 < d^l
+    assert len(res.z) == 0
+
+
+def test_noise_below_the_amplitude_threshold_is_ignored():
+    rng = np.random.default_rng(0)
+    phi = layered([10.0, 17.0, 24.0]) + 0.05 * np.sin(2 * np.pi * Z / 0.7) + 0.01 * rng.standard_normal(len(Z))
+    res = layers.classify(Z, phi, np.full_like(Z, 0.5), DL)
+    np.testing.assert_allclose(res.z, [10.0, 17.0, 24.0], atol=0.4)
+
+
+def test_shallow_minima_are_not_layers():
+    res = layers.classify(Z, layered([10.0, 17.0, 24.0], depth=0.25), np.full_like(Z, 0.5), DL)
+    assert len(res.z) == 0
+
+
+def test_minimum_at_the_domain_edge_and_a_single_layer():
+    phi = layered([0.0, 7.0, 14.0])  # the first minimum sits on the edge: it has no maximum below it
+    res = layers.classify(Z, phi, np.full_like(Z, 0.5), DL)
+    np.testing.assert_allclose(res.z, [7.0, 14.0], atol=0.05)
+    single = layers.classify(Z, layered([20.0]), np.full_like(Z, 0.5), DL)
+    assert len(single.candidates) == 1 and len(single.z) == 0  # criterion (ii) needs successive minima
+
+
+def test_plateau_minimum_counts_once():
+    phi = layered([10.0, 17.0, 24.0])
+    phi[(Z > 16.8) & (Z < 17.4)] = phi.min()  # flat-bottomed layer
+    res = layers.classify(Z, phi, np.full_like(Z, 0.5), DL)
+    assert len(res.z) == 3 and abs(res.z[1] - 17.1) < 0.2
+
+
+def test_layering_range():
+    a = layers.classify(Z, layered([10.0, 17.0]), np.linspace(0.2, 0.9, len(Z)), DL)
+    lo, hi = layers.layering_range([a])
+    assert lo == pytest.approx(np.interp(10.0, Z, np.linspace(0.2, 0.9, len(Z))), abs=1e-3) and hi > lo
+    with pytest.raises(ValueError):
+        layers.layering_range([layers.classify(Z, np.full_like(Z, 0.5), np.full_like(Z, 0.5), DL)])
