@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from _reference import Reference  # noqa: E402
+from bidiseg.reference import Reference  # noqa: E402
 
 from bidiseg import model, paper, shooting, steady  # noqa: E402
 

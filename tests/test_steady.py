@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from _reference import Reference
+from bidiseg.reference import Reference
 from scipy.integrate import quad
 
 from bidiseg import model, paper, steady

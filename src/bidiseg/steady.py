@@ -37,7 +37,22 @@ from scipy.optimize import brentq
 
 from .model import Flux
 
-__all__ = ["profile", "solve", "Solver", "SteadySolution", "check_inputs"]
+__all__ = ["profile", "solve", "Solver", "SteadySolution", "check_inputs", "HARD_CASES"]
+
+#: The stability suite: (name, flux kind, parameters, phibar).  Each must be finite and within 1e-8 of exact.
+HARD_CASES: list[tuple[str, str, dict, float]] = [
+    ("phibar = phi_n + 1e-7", "cubic", {"A": 0.31, "phi_n": 0.597}, 0.597 + 1e-7),
+    ("phibar = phi_n - 1e-7", "cubic", {"A": 0.31, "phi_n": 0.597}, 0.597 - 1e-7),
+    ("phibar = 1e-6 (R = 6)", "cubic", {"A": 0.31, "phi_n": 0.597}, 1e-6),
+    ("phibar = 1 - 1e-6 (R = 6)", "cubic", {"A": 0.31, "phi_n": 0.597}, 1 - 1e-6),
+    ("phibar = 1e-6 (R = 3)", "cubic", {"A": 0.132, "phi_n": 1.28}, 1e-6),
+    ("phibar = 1 - 1e-6 (R = 3)", "cubic", {"A": 0.132, "phi_n": 1.28}, 1 - 1e-6),
+    ("phi_n = 1 + 1e-9 (near-double root)", "cubic", {"A": 0.2, "phi_n": 1 + 1e-9}, 0.5),
+    ("phi_n = 1 - 1e-9 (near-double root)", "cubic", {"A": 0.2, "phi_n": 1 - 1e-9}, 0.5),
+    ("very weak, A/D0 = 0.03", "cubic", {"A": 0.0012, "phi_n": 0.597}, 0.3),
+    ("very strong, A/D0 = 500 (R = 3)", "cubic", {"A": 20.0, "phi_n": 1.28}, 0.5),
+    ("very strong, A/D0 = 500 (R = 6)", "cubic", {"A": 20.0, "phi_n": 0.597}, 0.3),
+]
 
 _U_TAB = 40.0  # table range in u: sigma'(u) < 4.3e-18 beyond it
 _ROOT_TOL = 1e-14

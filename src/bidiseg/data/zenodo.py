@@ -20,6 +20,8 @@ import pooch
 import requests
 import xarray as xr
 
+from .. import __version__
+
 DOI = "10.5281/zenodo.17910940"
 TIMEOUT = 5.0
 HINT = ("use the archive shipped in data/ (`bidiseg data list`) or regenerate the data with LAMMPS "
@@ -70,5 +72,5 @@ def to_profiles(path: Path, R: float, theta: float) -> xr.Dataset:
          "h": ("phibar", h)},
         coords={"phibar": phibar, "z": z},
         attrs={"R": R, "theta": theta, "c": 0.8 * R, "base_offset": 1.5 * R, "source": "zenodo",
-               "doi": DOI, "zenodo_file": path.name},
+               "doi": DOI, "zenodo_file": path.name, "bidiseg_version": __version__},
     )

@@ -14,10 +14,10 @@ from .. import paper
 
 #: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
 TIERS: dict[str, dict] = {
-    "smoke": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0,
+    "smoke": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0, "u0": 10.0,
               "steady": S.Steady(window=20.0, t_min=40.0, t_max=60.0), "samples": (3, 10.0)},
-    "mini": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0,
-             "steady": S.Steady(window=100.0, t_min=300.0, t_max=500.0), "samples": (10, 20.0)},
+    "mini": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0, "u0": 10.0,
+             "steady": S.Steady(window=100.0, t_min=200.0, t_max=800.0), "samples": (10, 20.0)},
     "laptop": {"box": ((6, 4), (5, 3)), "mass": 60.0, "t_c": 0.02, "settle": 30.0,
                "steady": S.Steady(window=100.0, t_min=400.0, t_max=2500.0), "samples": (10, 100.0)},
     "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
@@ -26,7 +26,7 @@ TIERS: dict[str, dict] = {
 
 #: Lees–Edwards boxes per tier (in d^l) and the simulated strain
 SHEAR_TIERS: dict[str, dict] = {
-    "smoke": {"box": (6, 3, 4), "t_c": 0.005, "strain": 4.0, "samples": (4, 1.0)},
+    "smoke": {"box": (4, 2, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
     "mini": {"box": (12, 4, 6), "t_c": 0.0025, "strain": 80.0, "samples": (29, 0.5)},
     "laptop": {"box": (24, 6, 8), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
     "paper": {"box": (48, 10, 12), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
@@ -45,7 +45,7 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
     name = f"chute_R{_fmt(R)}_" + ("intruder" if phibar is None else f"phi{_fmt(phibar)}") + f"_th{_fmt(theta)}"
     return S.Scene(
         name=name,
-        flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"]),
+        flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"], initial_surface_velocity=t.get("u0", 0.0)),
         particles=S.ParticleSet(R=R, phibar=phibar if phibar is not None else 0.999, mass_per_area=t["mass"],
                                 intruder=phibar is None),
         contact=S.Contact(t_c=t["t_c"]),

@@ -95,6 +95,17 @@ def flow_commands(scene: Scene, fresh: bool) -> list[str]:
     else:
         cmds += ["fix freeze base setforce 0 0 0"]
     cmds += wall_commands(scene, "flow")
+    u0 = scene.flow.initial_surface_velocity
+    if fresh and u0 > 0:
+        R = scene.particles.R
+        zb = scene.flow.base_thickness * R  # base top, approximately
+        h = scene.particles.mass_per_area / 0.58  # flow depth at Phi ~ 0.58
+        cmds += [
+            # zeta = (z - zb)/h clamped to [0, 1] with ternary (LAMMPS has no math min/max)
+            f"variable zeta atom (z-{zb:.10g})/{h:.10g}",
+            f"variable useed atom ternary(v_zeta<0,0,ternary(v_zeta>1,{u0:.10g},{u0:.10g}*(1-abs(1-v_zeta)^1.5)))",
+            "velocity flow set v_useed NULL NULL units box",
+        ]
     cmds += [
         "neigh_modify exclude group base base",
         f"fix grav flow gravity 1.0 vector {sin(th):.15g} 0 {-cos(th):.15g}",

@@ -22,7 +22,7 @@ def expected_time(scene: Scene) -> float:
     o = scene.outputs
     if isinstance(scene.flow, InclinedPlane):
         return scene.flow.settle_time + scene.steady.t_max + o.n_samples * o.sample_every
-    return 20.0 + scene.steady.t_max
+    return scene.flow.compress_time + scene.steady.t_max
 
 
 def state(scene: Scene, root: Path) -> dict | None:

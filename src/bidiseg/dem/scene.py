@@ -24,6 +24,9 @@ class InclinedPlane:
     Ly: float = 8.0  # in d^l
     base_thickness: float = 2.0  # frozen settled mixture, in d^l (a thin base lets the flow accelerate)
     settle_time: float = 30.0
+    # 0 = start at rest (the paper).  > 0: seed a Bagnold profile u = u0 (1 - (1 - z/h)^(3/2)) when the slope
+    # tilts, to shorten the spin-up (the steady state does not depend on the initial condition, §2.1)
+    initial_surface_velocity: float = 0.0
     kind: str = "inclined_plane"
 
 
@@ -35,6 +38,7 @@ class SimpleShear:
     Lx: float = 48.0  # in d^l
     Ly: float = 10.0
     Lz: float = 12.0
+    compress_time: float = 5.0  # in 1/gammadot: shrink the loose placement to Phi before shearing
     kind: str = "simple_shear"
 
 

@@ -175,8 +175,7 @@ class Worker:
         first = True
         if st["stage"] == "compress":
             self.cmds(deck.compress_commands(sc, target))
-            duration = 20.0
-            wall = self.run_for(duration, first)
+            wall = self.run_for(sc.flow.compress_time, first)
             first = False
             st["wall"] += wall
             st["stage"], st["stage_start"] = "shear", self.time()

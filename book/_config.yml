@@ -1,0 +1,34 @@
+title: "bidiseg: reversed, suppressed and layered segregation"
+author: bidiseg (replication of Gamble, Webb, Gray & Johnson, JFM 2026)
+copyright: "2026"
+only_build_toc_files: true
+
+execute:
+  execute_notebooks: cache
+  timeout: 600
+  allow_errors: false
+  stderr_output: error
+
+sphinx:
+  config:
+    mathjax_path: mathjax/tex-chtml.js
+    html_show_copyright: false
+    nb_merge_streams: true
+    suppress_warnings: ["mystnb.unknown_mime_type"]
+  extra_extensions: []
+
+html:
+  use_issues_button: false
+  use_repository_button: false
+  use_edit_page_button: false
+  use_multitoc_numbering: false
+  extra_footer: "Regenerated data is labelled as such on every page; it is never the paper's."
+
+launch_buttons:
+  notebook_interface: classic
+  binderhub_url: ""
+  colab_url: ""
+  thebe: false
+
+parse:
+  myst_enable_extensions: [dollarmath, amsmath, colon_fence]

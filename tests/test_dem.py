@@ -1,0 +1,115 @@
+"""DEM regeneration: contact law, decks built from effects only, smoke scenes of every kind, resume,
+determinism, MPI launch.  These run LAMMPS (pip lammps + mpich); each scene is a smoke-tier run."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from bidiseg.dem import catalogue, checks, deck, engine, products
+from bidiseg.dem.run import regenerate, run_dir
+from bidiseg.dem.scene import Contact
+
+pytestmark = pytest.mark.dem
+
+
+@pytest.mark.parametrize("d1,d2", [(1, 1), (1, 6), (6, 6), (1, 7), (7, 7)])
+def test_every_pair_has_the_binary_collision_time_and_restitution(d1, d2):
+    c = checks.collide(d1, d2, Contact(t_c=0.005))
+    assert abs(c.contact_time_over_tc - 1) <= 1 / 50 + 1e-9  # resolution: one time step = t_c/50
+    assert c.restitution == pytest.approx(0.8, abs=0.01)
+
+
+@pytest.mark.parametrize("d2", [6, 7])
+def test_frictional_spinning_contact_at_large_size_ratio_gains_no_energy(d2):
+    c = checks.collide(1, d2, Contact(t_c=0.005, synchronized_verlet=True), b=0.4 * (1 + d2) / 2, omega=3.0)
+    assert c.contact_time_over_tc > 0.5  # they did collide
+    assert c.energy_ratio <= 1.0 and c.max_energy_ratio <= 1.0 + 1e-12
+
+
+def test_decks_hold_only_the_effects_a_scene_calls_for():
+    chute = catalogue.chute(3, 0.5, 25, "smoke")
+    shear = catalogue.shear(0.63, "smoke")
+    t_chute, t_shear = deck.deck_text(chute), deck.deck_text(shear)
+    assert "gravity" in t_chute and "wall/gran" in t_chute and "deform" not in t_chute
+    assert "deform" in t_shear and "xz erate" in t_shear and "remap v flip yes" in t_shear
+    assert "gravity" not in t_shear and "wall" not in t_shear and "boundary p p p" in t_shear
+    assert "synchronized_verlet" in t_chute
+    assert deck.deck_hash(chute) != deck.deck_hash(shear)
+
+
+def test_catalogue_holds_table2_and_the_lees_edwards_runs():
+    cat = catalogue.catalogue("paper")
+    assert len([n for n in cat if n.startswith("chute")]) == 46  # Table 2 (Appendix A)
+    assert {n for n in cat if n.startswith("shear")} == {f"shear_R6_Phi{p:g}" for p in (0.54, 0.57, 0.6, 0.63)}
+    sc = cat["chute_R6_phi0.4_th25"]
+    assert sc.outputs.spacetime and sc.contact.t_c == 0.005 and sc.particles.mass_per_area == 60
+
+
+@pytest.fixture(scope="module")
+def smoke_r3(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    sc = catalogue.chute(3, 0.5, 25, "smoke")
+    return sc, regenerate(sc, root, progress=False), root
+
+
+def test_smoke_chute_r3_large_particles_rise(smoke_r3):
+    sc, d, _ = smoke_r3
+    st = json.loads((d / "state.json").read_text())
+    h = np.array(st["history"])
+    com = h[:, 2]
+    assert com[-1] - com[1] > 0.3  # the large particles' centre of mass rises during the flow
+    prof = products.chute_profile(d)
+    assert np.isfinite(float(prof["h"])) and float(prof["h"]) > 15
+
+
+def test_same_spec_same_seed_gives_identical_output(smoke_r3, tmp_path):
+    sc, d, _ = smoke_r3
+    d2 = regenerate(sc, tmp_path, progress=False)
+    for f in sorted((d / "dumps").glob("sample_*.txt")):
+        assert f.read_bytes() == (d2 / "dumps" / f.name).read_bytes()
+
+
+def test_kill_mid_run_then_resume_and_finish(tmp_path):
+    sc = catalogue.chute(3, 0.3, 25, "smoke")
+    d = regenerate(sc, tmp_path, progress=False, max_seconds=8)
+    st = json.loads((d / "state.json").read_text())
+    assert st["stage"] != "done" and (d / "restart.bin").exists()
+    t_stop = st["history"][-1][0] if st["history"] else 0.0
+    d = regenerate(sc, tmp_path, progress=False)
+    st = json.loads((d / "state.json").read_text())
+    assert st["stage"] == "done" and st["history"][-1][0] > t_stop
+    assert len(json.loads((d / "provenance.json").read_text())["launches"]) == 2
+    assert len(list((d / "dumps").glob("sample_*.txt"))) == sc.outputs.n_samples
+
+
+def test_smoke_intruder_scene(tmp_path):
+    sc = catalogue.chute(4.2, None, 25, "smoke")
+    d = regenerate(sc, tmp_path, progress=False)
+    dump = products.read_dump(sorted((d / "dumps").glob("sample_*.txt"))[-1])
+    assert int(np.sum(dump["type"] == 2)) == 1  # one large intruder among the flowing grains
+
+
+def test_smoke_shear_box_loses_no_atoms_through_flips_under_two_mpi_ranks(tmp_path):
+    """Lees–Edwards box, strain 3 (the tilt passes Lx/2 and flips), run through the MPI launch line with 2 ranks."""
+    sc = catalogue.shear(0.63, "smoke")
+    d = regenerate(sc, tmp_path, ranks=2, progress=False)
+    st = json.loads((d / "state.json").read_text())
+    assert st["natoms_now"] == st["n_atoms"] and st["ranks"] == 2
+    launch = json.loads((d / "provenance.json").read_text())["launches"][-1]["launch_line"]
+    assert "mpiexec -n 2" in launch
+    assert len(list((d / "dumps").glob("sample_*.txt"))) == sc.outputs.n_samples
+
+
+def test_launch_line_runs_on_a_cluster_style_mpiexec():
+    line = engine.launch_line(4, ["RUN", "--threads", "1"])
+    assert line[:3] == [engine.mpiexec(), "-n", "4"] and line[-4:] == ["bidiseg.dem.worker", "RUN", "--threads", "1"]
+    out = subprocess.run([engine.mpiexec(), "-n", "2", "python", "-c", "print('ok')"], capture_output=True, text=True,
+                         env=engine.environment(1), timeout=60)
+    assert out.stdout.split() == ["ok", "ok"]
+
+
+def test_run_dir_is_content_addressed():
+    a, b = catalogue.chute(3, 0.5, 25, "smoke"), catalogue.chute(3, 0.5, 25, "smoke", seed=2)
+    assert run_dir(a, "r") != run_dir(b, "r") and run_dir(a, "r") == run_dir(catalogue.chute(3, 0.5, 25, "smoke"), "r")
