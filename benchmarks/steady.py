@@ -8,6 +8,7 @@ independent 40-digit mpmath reference of tests/_reference.py.  Times are wall se
 
 from __future__ import annotations
 
+import csv
 import json
 import sys
 import time
@@ -69,6 +70,13 @@ def measure(run, ref):
     return t_best, err
 
 
+def write_csv(rows: list[dict]) -> None:
+    with open(OUT / "steady.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["method", "setting", "seconds_36", "max_error"])
+        w.writeheader()
+        w.writerows(rows)
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     print("computing the 30-digit reference for 36 profiles ...", flush=True)
@@ -100,10 +108,7 @@ def main() -> None:
     }
     print(f"\nspeed ratio (shooting {base['setting']}, error {base['max_error']:.1e}) / (bidiseg, error "
           f"{best['max_error']:.1e}) = {ratio:.0f}x")
-    with open(OUT / "steady.csv", "w") as fh:
-        fh.write("method,setting,seconds_36,max_error\n")
-        for r in rows:
-            fh.write(f"{r['method']},{r['setting']},{r['seconds_36']:.6g},{r['max_error']:.6g}\n")
+    write_csv(rows)
     (OUT / "steady.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
     import matplotlib
 

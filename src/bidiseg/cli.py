@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -34,6 +35,56 @@ def _scenes(a: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(a: argparse.Namespace) -> int:
+    from . import graph
+
+    print(f"plan for {' '.join(a.figs)} at tier {a.tier}:")
+    print(graph.format_plan(graph.plan(a.figs, a.tier, runs=Path(a.runs)), a.tier))
+    return 0
+
+
+def _build(a: argparse.Namespace) -> int:
+    from . import graph
+
+    for line in graph.build(a.figs, a.tier, runs=Path(a.runs)):
+        print(line)
+    return 0
+
+
+def _archive(a: argparse.Namespace) -> int:
+    from . import graph
+
+    for line in graph.archive_finished(a.tier, Path(a.runs)):
+        print(line)
+    return 0
+
+
+def _data(a: argparse.Namespace) -> int:
+    from . import data
+
+    if a.action == "list":
+        reg = data.Registry(data.archive_root())
+        for e in reg.entries():
+            print(f"{e['file']:40s} {e['dataset']:10s} {e['source']:12s} {json.dumps(e['selectors'])}")
+        print(f"(shipped archive: {reg.root}; cache: {data.zenodo.cache_dir()}; Zenodo doi:{data.zenodo.DOI})")
+    elif a.action == "verify":
+        bad = 0
+        for f, ok in data.verify():
+            print(("ok   " if ok else "BAD  ") + f)
+            bad += not ok
+        return 1 if bad else 0
+    elif a.action == "fetch":
+        print(data.zenodo.fetch(a.name))
+    elif a.action == "export":
+        sel = json.loads(a.select) if a.select else {}
+        ds = data.load(a.name, **sel)
+        tmp = Path(a.to).with_suffix(".tmp")
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        tmp.replace(a.to)
+        print(a.to)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bidiseg")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -50,6 +101,23 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("scenes", help="list the scene catalogue of a tier")
     s.add_argument("--tier", default="laptop")
     s.set_defaults(func=_scenes)
+    for name, fn, hlp in (("plan", _plan, "what a figure needs, what exists, what it would cost"),
+                          ("build", _build, "run exactly the missing pieces for these figures")):
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("figs", nargs="+")
+        p.add_argument("--tier", default="mini")
+        p.add_argument("--runs", default="runs")
+        p.set_defaults(func=fn)
+    ar = sub.add_parser("archive", help="store every finished profile series into data/ (with provenance)")
+    ar.add_argument("--tier", default="mini")
+    ar.add_argument("--runs", default="runs")
+    ar.set_defaults(func=_archive)
+    d = sub.add_parser("data", help="the data archive: list, fetch NAME, verify, export NAME --to FILE")
+    d.add_argument("action", choices=["list", "fetch", "verify", "export"])
+    d.add_argument("name", nargs="?")
+    d.add_argument("--to")
+    d.add_argument("--select", help='selectors as JSON, e.g. \'{"R": 6, "theta": 25, "tier": "mini"}\'')
+    d.set_defaults(func=_data)
     a = ap.parse_args(argv)
     return a.func(a)
 

@@ -84,14 +84,14 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
     )
 
 
-def series(run_dirs: list[Path]) -> xr.Dataset:
+def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
     """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance."""
     infos = [run_info(d) for d in run_dirs]
     scenes = [i[0] for i in infos]
     R, theta, tier = scenes[0].particles.R, scenes[0].flow.theta, scenes[0].tier
     if any((s.particles.R, s.flow.theta, s.tier) != (R, theta, tier) for s in scenes):
         raise ValueError("a series must share R, theta and tier (never mix tiers silently)")
-    profs = [chute_profile(d) for d in run_dirs]
+    profs = [chute_profile(d, c) for d in run_dirs]
     nz = max(len(p.z) for p in profs)
     z = np.arange(nz) * DZ
     order = np.argsort([s.particles.phibar for s in scenes])
@@ -110,7 +110,7 @@ def series(run_dirs: list[Path]) -> xr.Dataset:
          "u": (("phibar", "z"), stack("u")), "h": ("phibar", np.array([float(profs[j]["h"]) for j in order]))},
         coords={"phibar": phibar, "z": z},
         attrs={
-            "R": R, "theta": theta, "c": 0.8 * R, "base_offset": 1.5 * R,
+            "R": R, "theta": theta, "c": 0.8 * R if c is None else c, "base_offset": 1.5 * R,
             "source": "regenerated", "tier": tier,
             "scene": json.dumps({f"{scenes[j].particles.phibar:g}": f"{scenes[j].name}-{scenes[j].key()}" for j in order}),
             "lammps_version": launch[0]["lammps_version"],

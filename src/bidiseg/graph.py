@@ -1,0 +1,218 @@
+"""Build only what a figure needs: the figure -> dataset -> scene graph, with cost estimates and a
+content-addressed product cache.
+
+* ``FIGURES`` declares, per book page, the datasets it reads (:class:`Need`: name + selectors).
+* :func:`scenes_for` maps a need to the catalogue scenes (``bidiseg.dem.catalogue``) and the analysis
+  that turns their runs into the dataset.
+* A product's key hashes its scene keys, the tier, the analysis name and parameters, and the source of the
+  routines it uses (``coarse``, ``dem.products``): a product whose key is registered is never recomputed;
+  changing a coarse-graining width re-runs only the analysis, from the cached dumps.
+* :func:`plan` says what exists, what is missing and what running it would cost (atom-steps / measured
+  throughput); :func:`build` runs exactly the missing pieces, in dependency order, and resumes after an
+  interrupt (each scene resumes from its own restart files).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import coarse, data, paper
+from .dem import catalogue, products
+from .dem.scene import Scene
+
+#: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow)
+THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 1.5e7}
+
+
+@dataclass(frozen=True)
+class Need:
+    dataset: str
+    selectors: tuple[tuple[str, float], ...]
+    params: tuple[tuple[str, float], ...] = ()
+
+    @classmethod
+    def of(cls, dataset: str, params: dict | None = None, **selectors) -> Need:
+        return cls(dataset, tuple(sorted(selectors.items())), tuple(sorted((params or {}).items())))
+
+    @property
+    def sel(self) -> dict:
+        return dict(self.selectors)
+
+    def label(self) -> str:
+        return self.dataset + "(" + ", ".join(f"{k}={v:g}" for k, v in self.selectors) + ")"
+
+
+def _profiles(R: float, theta: float) -> Need:
+    return Need.of("profiles", R=R, theta=theta)
+
+
+FIGURES: dict[str, list[Need]] = {
+    "fig02": [_profiles(3, 25), _profiles(6, 25)],
+    "fig14": [_profiles(3, 25)],
+    "fig15": [_profiles(6, 25)],
+    "fig16": [_profiles(3, 25), _profiles(6, 25)],
+    "fig17": [_profiles(3, 23), _profiles(3, 27), _profiles(6, 23), _profiles(6, 27)],
+    "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
+    "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
+    "fig07": [Need.of("spacetime", R=6, Phi=0.63)],
+    "fig09": [Need.of("rdf", R=6, Phi=0.63)],
+    "fig10": [Need.of("rdf", R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI],
+    "fig13": [],
+    "fig18": [],
+}
+
+
+def scenes_for(need: Need, tier: str) -> list[Scene]:
+    """The catalogue scenes whose runs make this dataset."""
+    cat = catalogue.catalogue(tier)
+    s = need.sel
+    if need.dataset == "profiles":
+        return [sc for sc in cat.values() if sc.name.startswith("chute") and not sc.particles.intruder
+                and sc.particles.R == s["R"] and sc.flow.theta == s["theta"]]
+    if need.dataset == "spacetime" and "theta" in s:
+        return [catalogue.chute(s["R"], s["phibar"], s["theta"], tier, spacetime=True)]
+    if need.dataset in ("spacetime", "rdf", "field2d"):
+        return [cat[f"shear_R6_Phi{s['Phi']:g}"]]
+    raise KeyError(f"no producer for {need.label()}")
+
+
+def _code_version() -> str:
+    src = inspect.getsource(coarse) + inspect.getsource(products)
+    return hashlib.sha256(src.encode()).hexdigest()[:12]
+
+
+def product_key(need: Need, tier: str) -> str:
+    blob = json.dumps({"need": [need.dataset, need.selectors, need.params], "tier": tier,
+                       "scenes": sorted(sc.key() for sc in scenes_for(need, tier)), "code": _code_version()},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def estimate_seconds(scene: Scene) -> float:
+    """Wall time estimate: atoms x steps / measured throughput (one core)."""
+    from .dem.place import place
+    from .dem.run import expected_time
+
+    n = place(scene).n
+    steps = expected_time(scene) / scene.contact.dt
+    return n * steps / THROUGHPUT[scene.flow.kind]
+
+
+@dataclass
+class Item:
+    need: Need
+    key: str
+    present: bool
+    scenes_missing: list[Scene] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def _registered(key: str, root: Path) -> bool:
+    """A product is present when its key is registered and its file still matches its hash."""
+    reg = data.Registry(root)
+    hashes = reg.hashes()
+    for e in reg.entries():
+        if e.get("key") == key:
+            f = root / e["file"]
+            return f.exists() and data.sha256(f) == hashes.get(e["file"])
+    return False
+
+
+def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
+    from .dem.run import state
+
+    root = Path(root or data.archive_root())
+    needs = list(dict.fromkeys(n for f in figs for n in FIGURES[f]))
+    items = []
+    for need in needs:
+        key = product_key(need, tier)
+        present = _registered(key, root)
+        missing = [] if present else [sc for sc in scenes_for(need, tier)
+                                      if (state(sc, runs) or {}).get("stage") != "done"]
+        items.append(Item(need, key, present, missing, sum(estimate_seconds(sc) for sc in missing)))
+    return items
+
+
+def format_plan(items: list[Item], tier: str) -> str:
+    lines = []
+    for it in items:
+        if it.present:
+            lines.append(f"  present  {it.need.label()}  [{tier}, key {it.key}]")
+        else:
+            lines.append(f"  MISSING  {it.need.label()}  [{tier}, key {it.key}]: {len(it.scenes_missing)} scene(s) "
+                         f"to run, ~{it.seconds / 3600:.1f} core-hours")
+            lines += [f"             {sc.name}" for sc in it.scenes_missing]
+    total = sum(it.seconds for it in items)
+    lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {THROUGHPUT['inclined_plane'] / 1e6:.0f} M atom-steps/s")
+    return "\n".join(lines)
+
+
+def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root: Path) -> Path:
+    if need.dataset != "profiles":
+        raise NotImplementedError(f"analysis for {need.dataset} is not written yet")
+    ds = products.series(run_dirs, c=dict(need.params).get("c"))
+    rel = f"{tier}/profiles_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+    sel = dict(need.sel, tier=tier)
+    path = data.save(ds, "profiles", rel, sel, root)
+    reg = data.Registry(root)
+    entries = reg.entries()
+    for e in entries:
+        if e["file"] == rel:
+            e["key"] = key
+    reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
+    return path
+
+
+def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs"),
+          runner: Callable[[Scene, Path], Path] | None = None,
+          analysis: Callable[[Need, list[Path], str, str, Path], Path] = default_analysis) -> list[str]:
+    """Run the missing scenes, then the missing analyses; returns a log of what was done."""
+    from .dem.run import regenerate, run_dir
+
+    root = Path(root or data.archive_root())
+    runner = runner or (lambda sc, r: regenerate(sc, r))
+    done = []
+    for it in plan(figs, tier, root, runs):
+        if it.present:
+            continue
+        for sc in it.scenes_missing:
+            runner(sc, runs)
+            done.append(f"ran {sc.name}")
+        analysis(it.need, [run_dir(sc, runs) for sc in scenes_for(it.need, tier)], it.key, tier, root)
+        done.append(f"analysed {it.need.label()}")
+    return done
+
+
+def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[str]:
+    """Store every profile series with at least one finished run into the archive.  A complete series gets
+    its product key (so plan/build see it as present); a partial one is stored without it (plan still lists
+    the missing scenes) and says which phibar it lacks."""
+    from .dem.run import run_dir, state
+
+    root = Path(root or data.archive_root())
+    log = []
+    needs = {n for f in FIGURES.values() for n in f if n.dataset == "profiles"}
+    for need in sorted(needs, key=lambda n: n.selectors):
+        scenes = scenes_for(need, tier)
+        done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
+        if not done:
+            continue
+        ds = products.series([run_dir(sc, runs) for sc in done])
+        missing = sorted(sc.particles.phibar for sc in scenes if sc not in done)
+        ds.attrs["missing_phibar"] = json.dumps(missing)
+        rel = f"{tier}/profiles_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        data.save(ds, "profiles", rel, dict(need.sel, tier=tier), root)
+        if not missing:
+            reg = data.Registry(root)
+            entries = reg.entries()
+            for e in entries:
+                if e["file"] == rel:
+                    e["key"] = product_key(need, tier)
+            reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
+        log.append(f"{rel}: {len(done)} runs" + (f", missing phibar {missing}" if missing else ", complete"))
+    return log

@@ -1,0 +1,85 @@
+"""The figure -> dataset -> scene graph, with a fake runner and analysis (no LAMMPS): what is planned,
+what is (not) rebuilt, and that a corrupted product is detected."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from bidiseg import data, graph
+
+
+def test_a_figure_plans_only_its_own_scenes(tmp_path):
+    items = graph.plan(["fig14"], "smoke", root=tmp_path, runs=tmp_path / "runs")
+    assert len(items) == 1 and not items[0].present
+    names = sorted(sc.name for sc in items[0].scenes_missing)
+    assert names == [f"chute_R3_phi{p:g}_th25" for p in (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)]
+    assert all("shear" not in n for n in names) and items[0].seconds > 0
+    f09 = graph.plan(["fig09"], "smoke", root=tmp_path, runs=tmp_path / "runs")
+    assert [sc.name for sc in f09[0].scenes_missing] == ["shear_R6_Phi0.63"]
+    assert graph.plan(["fig13"], "smoke", root=tmp_path) == []  # model only: nothing to run
+
+
+def fake_dataset(R, theta):
+    z = np.arange(0, 5.0, 0.5)
+    return xr.Dataset(
+        {"phi_s": (("phibar", "z"), np.zeros((1, 10))), "Phi": (("phibar", "z"), np.zeros((1, 10))),
+         "u": (("phibar", "z"), np.zeros((1, 10))), "h": ("phibar", [4.0])},
+        coords={"phibar": [0.5], "z": z},
+        attrs={"R": R, "theta": theta, "c": 2.4, "base_offset": 4.5, "source": "regenerated", "scene": "x", "tier": "smoke",
+               "lammps_version": "x", "deck_hash": "x", "seeds": "[1]", "ranks": "[1]", "threads": "[1]", "bidiseg_version": "t"},
+    )
+
+
+class Recorder:
+    def __init__(self):
+        self.ran, self.analysed = [], []
+
+    def runner(self, sc, runs):
+        self.ran.append(sc.name)
+
+    def analysis(self, need, run_dirs, key, tier, root):
+        self.analysed.append(need.label())
+        rel = f"{tier}/profiles_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        data.save(fake_dataset(need.sel["R"], need.sel["theta"]), "profiles", rel, dict(need.sel, tier=tier), root)
+        reg = data.Registry(root)
+        entries = reg.entries()
+        for e in entries:
+            if e["file"] == rel:
+                e["key"] = key
+        reg.index_path.write_text(json.dumps(entries))
+
+
+def test_second_build_does_nothing_and_corruption_is_rebuilt(tmp_path):
+    rec = Recorder()
+    graph.build(["fig14"], "smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec.runner, analysis=rec.analysis)
+    assert len(rec.ran) == 9 and rec.analysed == ["profiles(R=3, theta=25)"]
+    rec2 = Recorder()
+    assert graph.build(["fig14"], "smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec2.runner,
+                       analysis=rec2.analysis) == []
+    assert rec2.ran == [] and rec2.analysed == []
+    # corrupt the product: detected by its hash and rebuilt (not used)
+    f = tmp_path / "smoke" / "profiles_R3_theta25.nc"
+    f.write_bytes(f.read_bytes()[:-10] + b"0123456789")
+    rec3 = Recorder()
+    graph.build(["fig14"], "smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec3.runner, analysis=rec3.analysis)
+    assert rec3.analysed == ["profiles(R=3, theta=25)"]
+
+
+def test_changing_an_analysis_parameter_reruns_only_the_analysis(tmp_path, monkeypatch):
+    from bidiseg.dem import run as run_mod
+
+    monkeypatch.setattr(run_mod, "state", lambda sc, root: {"stage": "done"})  # every run is cached
+    a = graph.Need.of("profiles", R=3, theta=25)
+    b = graph.Need.of("profiles", params={"c": 1.0}, R=3, theta=25)
+    assert graph.product_key(a, "smoke") != graph.product_key(b, "smoke")
+    monkeypatch.setitem(graph.FIGURES, "figX", [b])
+    rec = Recorder()
+    graph.build(["figX"], "smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec.runner, analysis=rec.analysis)
+    assert rec.ran == [] and rec.analysed == ["profiles(R=3, theta=25)"]
+
+
+def test_unknown_dataset_producer():
+    with pytest.raises(KeyError):
+        graph.scenes_for(graph.Need.of("snapshots", R=3), "smoke")
