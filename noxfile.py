@@ -7,6 +7,7 @@ then this package without dependencies, so a fresh machine needs only Python and
 from __future__ import annotations
 
 import os
+import shutil
 
 import nox
 
@@ -17,7 +18,7 @@ PY = "3.11"
 
 def _install(session: nox.Session) -> None:
     session.install("--require-hashes", "-r", "environment.lock")
-    session.install("--no-deps", "--no-build-isolation", ".")
+    session.install("--no-deps", "--no-build-isolation", "--reinstall-package", "bidiseg", ".")
 
 
 @nox.session(python=PY)
@@ -45,7 +46,15 @@ def benchmarks(session: nox.Session) -> None:
 def build_book(session: nox.Session) -> None:
     """The HTML report (book/_build/html): executes every page; -W turns warnings and failing cells into errors."""
     _install(session)
-    env = {"BIDISEG_OFFLINE": "1"}
     if os.environ.get("CI"):
-        env["BIDISEG_BOOK_EXECUTE"] = "force"
-    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going", env=env)
+        # execution mode is "cache" in book/_config.yml; in CI every page runs afresh (force)
+        shutil.rmtree(os.path.join("book", "_build", ".jupyter_cache"), ignore_errors=True)
+    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going")
+
+
+@nox.session(name="book-check", python=PY)
+def book_check(session: nox.Session) -> None:
+    """Headless Chromium (Debian's, no browser download) opens every built page: no console errors, no request
+    off the machine, figures present and not blank, math typeset; screenshots in book/_build/screenshots/."""
+    _install(session)
+    session.run("python", "tests/browser/check_book.py")

@@ -42,8 +42,9 @@ def main() -> None:
             row = {"R": R, "flux": kind, "seconds": best, "nfev": fit.nfev, "max_rel_error_vs_table1": err,
                    "shooting_estimate_seconds": t_shoot_eval * fit.nfev}
             rows.append(row)
+            ratio = row["shooting_estimate_seconds"] / best
             print(f"R={R} {kind:8s} fit {best:6.2f} s ({fit.nfev} evaluations), max rel. error vs Table 1 {err:.1e};"
-                  f" with shooting inside: ~{row['shooting_estimate_seconds']:.0f} s ({row['shooting_estimate_seconds'] / best:.0f}x)")
+                  f" with shooting inside: ~{row['shooting_estimate_seconds']:.0f} s ({ratio:.0f}x)")
     (OUT / "fitting.json").write_text(json.dumps(rows, indent=1))
 
 

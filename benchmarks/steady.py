@@ -17,9 +17,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from bidiseg.reference import Reference  # noqa: E402
-
 from bidiseg import model, paper, shooting, steady  # noqa: E402
+from bidiseg.reference import Reference  # noqa: E402
 
 OUT = Path(__file__).parent / "results"
 H = 100.0
@@ -83,7 +82,8 @@ def main() -> None:
     ref = reference()
     methods = []
     for rtol in (1e-4, 1e-6, 1e-8, 1e-10, 1e-12):
-        methods.append(("shooting RK45", rtol, per_profile(lambda f, pb, zs, r=rtol: shooting.shooting_profile(f, pb, zs, H, rtol=r))))
+        run = per_profile(lambda f, pb, zs, r=rtol: shooting.shooting_profile(f, pb, zs, H, rtol=r))
+        methods.append(("shooting RK45", rtol, run))
     for tol in (1e-3, 1e-5, 1e-8):
         methods.append(("solve_bvp (s)", tol, per_profile(lambda f, pb, zs, t=tol: shooting.bvp_profile(f, pb, zs, H, tol=t))))
     for nodes, tol in ((2, 1e-4), (3, 1e-7), (4, 1e-10), (8, 1e-15)):

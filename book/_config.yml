@@ -11,13 +11,21 @@ execute:
 
 sphinx:
   config:
-    mathjax_path: mathjax/tex-chtml.js
+    # MathJax 3.2.2 is vendored in _extra/ (copied verbatim to the site root): jupyter-book adds every .js under
+    # a static path to html_js_files, which would load it twice.  mathjax_path is relative to _static.
+    mathjax_path: ../mathjax/tex-chtml.js
+    html_extra_path: [_extra]
+    # thebe is off (no live kernels offline); without sphinx_thebe its config script is not emitted twice
+    extensions: [sphinx_togglebutton, sphinx_copybutton, myst_nb, jupyter_book, sphinx_external_toc,
+                 sphinx_design, sphinx_book_theme, sphinx_comments]
+    html_context: {default_mode: light}
     html_show_copyright: false
     nb_merge_streams: true
     suppress_warnings: ["mystnb.unknown_mime_type"]
   extra_extensions: []
 
 html:
+  favicon: favicon.png
   use_issues_button: false
   use_repository_button: false
   use_edit_page_button: false

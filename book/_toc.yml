@@ -1,6 +1,12 @@
 format: jb-book
 root: intro
 parts:
+  - caption: Segregation (DEM, regenerated)
+    chapters:
+      - file: fig02
+      - file: fig14
+      - file: fig15
+      - file: fig16
   - caption: The continuum model
     chapters:
       - file: fig13

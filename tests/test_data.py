@@ -83,7 +83,7 @@ def test_corrupt_file_is_detected(tmp_path):
     with open(tmp_path / "a.nc", "r+b") as fh:
         fh.seek(200)
         fh.write(b"\x00garbage")
-    with pytest.raises(data.HashMismatch, match="does not match the registry"):
+    with pytest.raises(data.HashMismatchError, match="does not match the registry"):
         data.load("profiles", R=3, theta=25, root=tmp_path)
     assert data.verify(tmp_path) == [("a.nc", False)]
 

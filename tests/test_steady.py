@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from bidiseg.reference import Reference
 from scipy.integrate import quad
 
 from bidiseg import model, paper, steady
+from bidiseg.reference import Reference
 
 ZETA = [0.0, 0.05, 0.2, 0.4, 0.6, 0.8, 0.95, 0.999, 1 - 1e-9, 1.0]
 H = 100.0

@@ -209,3 +209,21 @@ def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz:
     up = np.interp(z + dz, zs, ps, left=np.nan, right=np.nan)
     dn = np.interp(z - dz, zs, ps, left=np.nan, right=np.nan)
     return -D0 * (h - z) * (up - dn) / (2.0 * dz)
+
+
+def model_on(ds: xr.Dataset, flux: Flux, D0: float = 0.04) -> NDArray[np.float64]:
+    """The steady model (5.15) for every phibar of ``ds`` on its z grid and h, NaN where ``ds`` has no data:
+    the curves of figures 14, 15 and 17."""
+    phi = ds["phi_s"].transpose("phibar", "z").values
+    z = ds["z"].values
+    out = np.full(phi.shape, np.nan)
+    for i, (pb, h) in enumerate(zip(ds["phibar"].values, ds["h"].values)):
+        ok = np.isfinite(phi[i]) & (z <= h)
+        out[i, ok] = Solver(flux, D0).solve(float(pb), float(h)).phi(z[ok])
+    return out
+
+
+def rms(a: NDArray, b: NDArray) -> float:
+    """Root-mean-square difference over the points where both are finite."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    return float(np.sqrt(np.mean((a[ok] - b[ok]) ** 2)))

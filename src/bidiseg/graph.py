@@ -21,6 +21,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from . import coarse, data, paper
 from .dem import catalogue, products
 from .dem.scene import Scene
@@ -215,4 +217,34 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
                     e["key"] = product_key(need, tier)
             reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
         log.append(f"{rel}: {len(done)} runs" + (f", missing phibar {missing}" if missing else ", complete"))
+    if log:
+        store_fits(tier, root)
     return log
+
+
+def store_fits(tier: str, root: Path) -> Path:
+    """Fit the cubic and quintic fluxes to every profile series of a tier (§6) and store the parameters, with
+    the sha256 of the file they were fitted to, in ``<tier>/fits.json`` (written atomically)."""
+    from . import fitting
+
+    reg = data.Registry(root)
+    out = {}
+    for e in reg.entries():
+        if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
+            continue
+        ds = data.load("profiles", root=root, **e["selectors"])
+        n_prof = int(np.sum(np.any(np.isfinite(ds["phi_s"].values), axis=1)))
+        fits = {}
+        for kind in ("cubic", "quintic"):
+            if n_prof < len(fitting.PARAM_NAMES[kind]):
+                continue  # fewer profiles than parameters: no fit
+            x0 = paper.TABLE1.get((int(ds.attrs["R"]), kind))
+            f = fitting.fit_profiles(ds, flux=kind, x0=x0)
+            fits[kind] = {"params": f.params, "stderr": f.stderr, "rms": f.rms, "n_points": f.n,
+                          "n_profiles": n_prof, "success": f.success}
+        out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits}
+    path = root / tier / "fits.json"
+    tmp = path.with_name(".fits.json.tmp")
+    tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+    return path

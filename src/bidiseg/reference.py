@@ -1,7 +1,7 @@
-"""Independent high-precision reference for the steady profile (5.15) + (4.11), in mpmath (slow; for tests).
+"""Independent high-precision reference for the steady profile (5.15) + (4.11) in mpmath (slow).
 
-Independent of bidiseg.steady, whose code it shares none of: the roots come from mpmath.polyroots of the expanded polynomial (not the
-factored form), the inverse profile is the naive product of powers exp(D0 * sum c_k log(phi - rho_k))
+Independent of bidiseg.steady, whose code it shares none of: the roots come from mpmath.polyroots of the
+expanded polynomial (not the factored form), the inverse profile is the naive product of powers exp(D0 * sum c_k log(phi - rho_k))
 evaluated at 40+ digits (no log-space or divided-difference tricks: the working precision absorbs the
 cancellation), the mean is mpmath.quad (tanh-sinh), the base value comes from mpmath.findroot, and
 profile values from plain bisection.

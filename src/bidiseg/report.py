@@ -42,3 +42,29 @@ def provenance(ds: xr.Dataset) -> str:
 
 def banner(*datasets: xr.Dataset):
     return _md("\n\n".join("> **Provenance.** " + provenance(ds) for ds in datasets))
+
+
+def plot_model_vs_dem(ds: xr.Dataset, curves: dict):
+    """One panel per phibar: DEM crosses and model curves (figures 14, 15, 17).
+
+    ``curves`` maps a label to (array shaped like ds.phi_s, colour).  Returns the figure."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    n = len(ds.phibar)
+    fig, axes = plt.subplots(1, n, figsize=(2.0 * n + 1, 3.2), sharey=True, squeeze=False)
+    for k, pb in enumerate(ds.phibar.values):
+        ax = axes[0, k]
+        p = ds.phi_s.sel(phibar=pb).values
+        ok = np.isfinite(p)
+        step = max(1, int(round(3.0 / float(ds.z[1] - ds.z[0]))))
+        ax.plot(p[ok][::step], ds.z.values[ok][::step], "kx", ms=3, label="DEM (regenerated)")
+        for label, (arr, colour) in curves.items():
+            ax.plot(arr[k][ok], ds.z.values[ok], color=colour, label=label)
+        ax.set_title(rf"$\bar\phi^s$ = {pb:g}", fontsize=9)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel(r"$\phi^s$")
+    axes[0, 0].set_ylabel(r"$z / d^s$")
+    axes[0, 0].legend(fontsize=6)
+    fig.tight_layout()
+    return fig

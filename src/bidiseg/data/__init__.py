@@ -16,9 +16,9 @@ import xarray as xr
 from .. import __version__
 from . import zenodo
 from .schema import SCHEMAS, SchemaError, annotate, validate
-from .store import HashMismatch, Registry, read_dataset, sha256, write_dataset
+from .store import HashMismatchError, Registry, read_dataset, sha256, write_dataset
 
-__all__ = ["load", "archive_root", "Registry", "SCHEMAS", "SchemaError", "HashMismatch", "write_dataset",
+__all__ = ["load", "archive_root", "Registry", "SCHEMAS", "SchemaError", "HashMismatchError", "write_dataset",
            "read_dataset", "validate", "annotate", "verify", "save", "sha256"]
 
 

@@ -12,7 +12,7 @@ import xarray as xr
 from .schema import annotate, validate
 
 
-class HashMismatch(ValueError):
+class HashMismatchError(ValueError):
     """A file's sha256 differs from the registry's."""
 
 
@@ -47,7 +47,7 @@ def read_dataset(path: Path, name: str, expected_sha256: str | None = None) -> x
     if expected_sha256 is not None:
         got = sha256(path)
         if got != expected_sha256:
-            raise HashMismatch(f"{path}: sha256 {got} does not match the registry ({expected_sha256}); "
+            raise HashMismatchError(f"{path}: sha256 {got} does not match the registry ({expected_sha256}); "
                                "the file is corrupt or was changed: restore it or run `bidiseg data verify`")
     try:
         ds = xr.load_dataset(path, engine="h5netcdf")

@@ -16,8 +16,6 @@ import socket
 from pathlib import Path
 
 import numpy as np
-import pooch
-import requests
 import xarray as xr
 
 from .. import __version__
@@ -29,7 +27,11 @@ HINT = ("use the archive shipped in data/ (`bidiseg data list`) or regenerate th
 
 
 def cache_dir() -> Path:
-    return Path(os.environ.get("BIDISEG_DATA_DIR") or pooch.os_cache("bidiseg"))
+    if os.environ.get("BIDISEG_DATA_DIR"):
+        return Path(os.environ["BIDISEG_DATA_DIR"])
+    import pooch  # imported lazily: pooch pulls in tqdm.auto, which warns inside notebooks
+
+    return Path(pooch.os_cache("bidiseg"))
 
 
 def expected_file(name: str, R: float, theta: float) -> str:
@@ -40,6 +42,9 @@ def expected_file(name: str, R: float, theta: float) -> str:
 
 def fetch(fname: str, progressbar: bool = True, timeout: float = TIMEOUT) -> Path:
     """Download one file of the record (or take it from the cache), checksum-verified."""
+    import pooch
+    import requests
+
     p = pooch.create(path=cache_dir(), base_url=f"doi:{DOI}/", registry=None, retry_if_failed=0)
     old = socket.getdefaulttimeout()
     socket.setdefaulttimeout(timeout)
@@ -50,7 +55,7 @@ def fetch(fname: str, progressbar: bool = True, timeout: float = TIMEOUT) -> Pat
             raise FileNotFoundError(f"Zenodo record doi:{DOI} has no file {fname!r} (it holds {sorted(p.registry)}); "
                                     "the archive layout differs from what bidiseg.data.zenodo expects")
         return Path(p.fetch(fname, downloader=pooch.DOIDownloader(progressbar=progressbar, timeout=timeout)))
-    except (requests.exceptions.ConnectionError, requests.exceptions.Timeout, socket.timeout) as err:
+    except (TimeoutError, requests.exceptions.ConnectionError, requests.exceptions.Timeout) as err:
         raise ConnectionError(f"cannot reach Zenodo (doi:{DOI}): {err.__class__.__name__}; {HINT}") from err
     finally:
         socket.setdefaulttimeout(old)

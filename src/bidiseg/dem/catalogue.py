@@ -9,8 +9,8 @@ time).  ``smoke`` runs in CI (< 3 min per scene) and only checks directions.
 
 from __future__ import annotations
 
-from . import scene as S
 from .. import paper
+from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
 #: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
 TIERS: dict[str, dict] = {

@@ -14,8 +14,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__, coarse
-from .. import data
+from .. import __version__, coarse, data
 from .scene import Scene
 
 DZ = 0.1  # profile grid spacing, d^s

@@ -42,7 +42,7 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int) -> None:
     prov = json.loads(p.read_text()) if p.exists() else {"launches": []}
     prov["launches"].append({
         "deck_hash": deck_hash(scene), "lammps_version": lammps_version(), "bidiseg_version": __version__,
-        "ranks": ranks, "threads": threads, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "ranks": ranks, "threads": threads, "started": datetime.datetime.now(datetime.UTC).isoformat(),
         "launch_line": " ".join(launch_line(ranks, [str(d), "--threads", str(threads)])),
     })
     tmp = p.with_suffix(".tmp")

@@ -1,0 +1,36 @@
+"""Regression on the shipped archive: every file verifies against the registry, carries provenance, and
+refitting each series reproduces the parameters stored with it (data/<tier>/fits.json)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from bidiseg import data, fitting, paper
+
+ROOT = Path(__file__).resolve().parents[1] / "data"
+FITS = sorted(ROOT.glob("*/fits.json"))
+CASES = [(f, file, kind) for f in FITS for file, e in json.loads(f.read_text()).items() for kind in e["fits"]]
+
+
+def test_every_shipped_file_verifies_and_is_labelled_regenerated():
+    results = data.verify(ROOT)
+    assert results and all(ok for _, ok in results), results
+    for e in data.Registry(ROOT).entries():
+        ds = data.load(e["dataset"], root=ROOT, **e["selectors"])
+        assert ds.attrs["source"] == "regenerated" and ds.attrs["tier"] == e["selectors"]["tier"]
+        assert "NOT the paper's data" in ds.attrs["note"]
+
+
+@pytest.mark.parametrize("fits_file,file,kind", CASES, ids=[f"{c[1]}-{c[2]}" for c in CASES])
+def test_refit_reproduces_the_stored_parameters(fits_file, file, kind):
+    entry = json.loads(fits_file.read_text())[file]
+    assert entry["sha256"] == data.Registry(ROOT).hashes()[file]  # fitted to exactly this file
+    ds = data.load("profiles", root=ROOT, **entry["selectors"])
+    R = int(ds.attrs["R"])
+    fit = fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
+    stored = entry["fits"][kind]
+    for k, v in stored["params"].items():
+        assert fit.params[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    dist = {k: f"{fit.params[k]:.3g} (Table 1: {paper.TABLE1[(R, kind)][k]})" for k in fit.params}
+    print(f"{file} {kind}: {dist}, rms {fit.rms:.3f} over {fit.n} points")
