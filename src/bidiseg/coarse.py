@@ -41,7 +41,64 @@ def _validate(z_i: NDArray, d_i: NDArray, species: NDArray, c: float, grid: NDAr
 
 
 def _gauss_sum_1d(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
-    """sum_i w_i g_c(z_j - z_i) H(3c - |z_j - z_i|) on a uniform grid, touching only points within 3c."""
+    """sum_i w_i g_c(z_j - z_i) H(3c - |z_j - z_i|) on a uniform grid: direct for narrow kernels, by bin moments
+    for wide ones (both exact to rounding)."""
+    dz = grid[1] - grid[0]
+    x = 3 * dz / c + (dz / c) ** 2  # largest |2 alpha m f| of the moment expansion
+    if 6 * c / dz > 24 and x <= 0.5:
+        return _gauss_sum_moments(z_i, weights, grid, c)
+    return _gauss_sum_direct(z_i, weights, grid, c)
+
+
+def _gauss_sum_moments(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
+    """The same sum in O(N P + M W P).  Write z_i = z_0 + (k_i + f_i) dz with integer k_i and f_i in [0, 1), and
+    alpha = dz^2 / 2c^2; a grid point j = k_i + m gets w_i exp(-alpha (m - f_i)^2)
+    = w_i e^{-alpha f_i^2} e^{-alpha m^2} sum_p (2 alpha m f_i)^p / p!.  So per bin k the moments
+    M_p[k] = sum_{i in k} w_i e^{-alpha f_i^2} f_i^p, convolved with e^{-alpha m^2} (2 alpha m)^p / p!, give every
+    point whose inclusion (|m - f| <= 3c/dz) holds for all f; the two edge offsets whose inclusion depends on f_i
+    are added particle by particle.  P is chosen so the truncated series is exact to 1e-17 relative."""
+    z0, dz = grid[0], grid[1] - grid[0]
+    n = len(grid)
+    C = 3.0 * c / dz
+    alpha = dz * dz / (2.0 * c * c)
+    t = (z_i - z0) / dz
+    k = np.floor(t).astype(np.int64)
+    f = t - k
+    m_lo, m_hi = int(np.ceil(1.0 - C)), int(np.floor(C))
+    xmax = 2 * alpha * max(abs(m_lo), abs(m_hi))
+    P, term = 1, 1.0
+    while term > 1e-17:
+        term *= xmax / P
+        P += 1
+    # bins that can reach the grid: k in [-m_hi - 1, n - m_lo + 1]
+    k0 = -m_hi - 1
+    nk = n - m_lo + 2 - k0
+    keep = (k >= k0) & (k < k0 + nk)
+    kk, ff = k[keep] - k0, f[keep]
+    a = weights[keep] * np.exp(-alpha * ff * ff)
+    m = np.arange(m_lo, m_hi + 1)
+    base = np.exp(-alpha * m * m)
+    out_full = np.zeros(nk + len(m) - 1)
+    coef = np.ones_like(m, dtype=float)
+    fp = np.ones_like(ff)
+    for p in range(P):
+        M_p = np.bincount(kk, weights=a * fp, minlength=nk)
+        out_full += np.convolve(M_p, base * coef)
+        fp = fp * ff
+        coef = coef * (2 * alpha * m) / (p + 1)
+    # out_full[q] collects bin kk and offset index s with q = kk + s, i.e. grid j = (kk + k0) + (m_lo + s)
+    shift = -(k0 + m_lo)
+    out = out_full[shift : shift + n].copy()
+    # the two f-dependent edge offsets, particle by particle
+    for e in (m_lo - 1, m_hi + 1):
+        j = k + e
+        inside = (np.abs(e - f) * dz <= 3.0 * c) & (j >= 0) & (j < n)
+        out += np.bincount(j[inside], weights=weights[inside] * np.exp(-alpha * (e - f[inside]) ** 2), minlength=n)
+    return out / (np.sqrt(2.0 * np.pi) * c)
+
+
+def _gauss_sum_direct(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
+    """The sum by looping over the grid offsets a particle can reach (each touches only points within 3c)."""
     z0, dz = grid[0], grid[1] - grid[0]
     n = len(grid)
     cut = 3.0 * c

@@ -4,8 +4,8 @@ Boxes: fully periodic, including sheared (triclinic) Lees–Edwards cells with t
 a = (Lx, 0, 0), b = (xy, Ly, 0), c = (xz, yz, Lz)); and the chute slab (periodic in x and y, bounded
 by the base and the free surface in z).
 
-Pairs come from scipy's cKDTree, in double precision: orthogonal periodic boxes use its toroidal
-``boxsize``; tilted cells and slabs add the periodic images that can lie within r_max of the cell.
+Pairs come from scipy's cKDTree in double precision, over the particles and the periodic images that can lie
+within r_max of the cell (faster here than cKDTree's toroidal ``boxsize``, and the same code for any tilt).
 Normalisation: n^l = N / V over the sampled volume and the ideal count N (N - 1)/V x shell volume
 (freud's ``finite_size`` mode); ``shell="exact"`` uses 4/3 pi (r2^3 - r1^3) (as freud),
 ``shell="paper"`` uses 4 pi r^2 dr at the bin centre (as 3.1).  In the slab the shells of particles near the
@@ -40,10 +40,6 @@ def _cell(box: dict) -> tuple[NDArray, NDArray]:
                   [box.get("xz", 0.0), box.get("yz", 0.0), box["Lz"]]])
     origin = np.array([box.get("xlo", 0.0), box.get("ylo", 0.0), box.get("zlo", 0.0)])
     return H, origin
-
-
-def _tilted(box: dict) -> bool:
-    return any(box.get(k, 0.0) != 0.0 for k in ("xy", "xz", "yz"))
 
 
 def _check(pos: NDArray, box: dict, r_max: float) -> NDArray:
@@ -92,17 +88,6 @@ def pair_distances(pos: ArrayLike, box: dict, r_max: float) -> tuple[NDArray, ND
     Each returned distance stands for ``weight`` ordered pairs (2 for a pair found once as i < j, 1 for a
     particle-image pair, which is found once from each end)."""
     pos = _check(pos, box, r_max)
-    if not _tilted(box) and all(box.get("periodic", (True, True, True))):
-        H, origin = _cell(box)
-        L = np.diag(H).copy()
-        if 2 * r_max > L.min():
-            raise ValueError("r_max must be at most half the periodic box lengths")
-        p = np.mod(pos - origin, L)
-        pairs = cKDTree(p, boxsize=L).query_pairs(r_max, output_type="ndarray")
-        d = p[pairs[:, 0]] - p[pairs[:, 1]]
-        d -= L * np.round(d / L)
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        return dist, np.full(len(dist), 2.0)
     tree = cKDTree(pos)
     inner = tree.query_pairs(r_max, output_type="ndarray")
     d_in = np.linalg.norm(pos[inner[:, 0]] - pos[inner[:, 1]], axis=1)
@@ -143,7 +128,9 @@ def compute(
         if slab is not None:
             bx = dict(bx, periodic=(True, True, False))
         d, w = pair_distances(pos, bx, float(edges[-1]))
-        counts += np.histogram(d, bins=edges, weights=w)[0]
+        idx = np.floor(d / dr).astype(np.int64)  # uniform bins: index directly (as np.histogram, without its overhead)
+        ok = idx < len(centres)
+        counts += np.bincount(idx[ok], weights=w[ok], minlength=len(centres))
         N = len(pos)
         if slab is None:
             V = bx["Lx"] * bx["Ly"] * bx["Lz"]
