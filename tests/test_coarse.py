@@ -38,7 +38,8 @@ def test_lattice_gives_the_known_solids_fraction():
     g = np.arange(0, 40) * a
     X, Y, Z = np.meshgrid(np.arange(8) * a, np.arange(8) * a, g, indexing="ij")
     z_i = Z.ravel()
-    p = coarse.profile_1d(z_i, np.ones_like(z_i), np.zeros_like(z_i), 8 * a, 8 * a, np.linspace(10, 40, 61), c=2.0)
+    p = coarse.profile_1d(z_i, np.ones_like(z_i), np.zeros_like(z_i), 8 * a, 8 * a, np.linspace(10, 40, 61), c=2.0,
+                          allow_empty=True)
     from math import erf, sqrt
 
     np.testing.assert_allclose(p.Phi, erf(3 / sqrt(2)) * (np.pi / 6) / a**3, rtol=2e-3)
@@ -47,7 +48,7 @@ def test_lattice_gives_the_known_solids_fraction():
 
 def test_phi_is_nan_without_material_and_velocity_is_weighted():
     z = np.linspace(0, 20, 201)
-    p = coarse.profile_1d(np.array([5.0]), np.array([1.0]), np.array([0]), 1.0, 1.0, z, 0.5)
+    p = coarse.profile_1d(np.array([5.0]), np.array([1.0]), np.array([0]), 1.0, 1.0, z, 0.5, allow_empty=True)
     assert np.isnan(p.phi_s[-1]) and p.phi_s[50] == 1.0
     u = coarse.velocity_1d(np.array([5.0, 5.0]), np.array([1.0, 2.0]), np.array([1.0, 10.0]), 1, 1, z, 0.5)
     assert u[50] == pytest.approx((1 * 1 + 8 * 10) / 9)  # volume-weighted (B5)
@@ -60,7 +61,7 @@ def test_field_2d_is_periodic_in_y_and_normalised():
     Ly, Lx = 10.0, 4.0
     y = np.arange(0, Ly, 0.05)
     z = np.arange(-3, 3.0001, 0.05)
-    Ps, Pl = coarse.field_2d([0.1], [0.0], [1.0], [0], Lx, Ly, y, z, c=0.4)
+    Ps, Pl = coarse.field_2d([0.1], [0.0], [1.0], [0], Lx, Ly, y, z, c=0.4, allow_empty=True)
     assert Ps[-1, len(z) // 2] > 0.1 * Ps.max()  # the image across y = 0
     assert np.sum(Ps) * 0.05 * 0.05 == pytest.approx(np.pi / 6 / Lx * (1 - np.exp(-4.5)), rel=2e-3)
     assert np.all(Pl == 0)
@@ -82,6 +83,7 @@ def test_free_surface():
         ({"z_i": np.array([np.nan, 1.0])}, "finite"),
         ({"species": np.array([0, 2])}, "species"),
         ({"z": np.array([0.0, 1.0, 3.0])}, "uniform"),
+        ({"species": np.array([0, 0])}, "large species is empty"),
     ],
 )
 def test_bad_input(kw, msg):

@@ -136,19 +136,29 @@ class Profile1D:
         return out
 
 
+def _check_species(species: NDArray, allow_empty: bool) -> None:
+    if len(species) == 0:
+        raise ValueError("no particles")
+    if not allow_empty and (np.all(species == 0) or np.all(species == 1)):
+        which = "large" if np.all(species == 0) else "small"
+        raise ValueError(f"the {which} species is empty: pass allow_empty=True if a monodisperse snapshot is meant")
+
+
 def profile_1d(
-    z_i: ArrayLike, d_i: ArrayLike, species: ArrayLike, Lx: float, Ly: float, z: ArrayLike, c: float
+    z_i: ArrayLike, d_i: ArrayLike, species: ArrayLike, Lx: float, Ly: float, z: ArrayLike, c: float,
+    allow_empty: bool = False,
 ) -> Profile1D:
-    """(B1)-(B2): volume fractions Phi^s(z), Phi^l(z) of one snapshot on the uniform grid ``z``."""
+    """(B1)-(B2): volume fractions Phi^s(z), Phi^l(z) of one snapshot on the uniform grid ``z``.
+
+    An empty species raises (a silent zero field hides a selection bug) unless ``allow_empty``."""
     z_i, d_i, species, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, species, z))
     _validate(z_i, d_i, species, c, z)
     if not (Lx > 0 and Ly > 0):
         raise ValueError("Lx and Ly must be > 0")
+    _check_species(species, allow_empty)
     V = np.pi / 6.0 * d_i**3
     area = Lx * Ly
     small = species == 0
-    if not np.any(small) and not np.any(~small):
-        raise ValueError("no particles")
     Phi_s = _gauss_sum_1d(z_i[small], V[small], z, c) / area
     Phi_l = _gauss_sum_1d(z_i[~small], V[~small], z, c) / area
     return Profile1D(z, Phi_s, Phi_l)
@@ -180,6 +190,7 @@ def field_2d(
     y: ArrayLike,
     z: ArrayLike,
     c: float,
+    allow_empty: bool = False,
 ) -> tuple[NDArray, NDArray]:
     """(B3)-(B4): Phi^s(y, z), Phi^l(y, z) with the 2-D Gaussian, periodic in y (period Ly).
 
@@ -188,6 +199,7 @@ def field_2d(
     y_i, z_i, d_i, species, y, z = (np.asarray(a, dtype=float) for a in (y_i, z_i, d_i, species, y, z))
     _validate(z_i, d_i, species, c, z)
     _validate(y_i, d_i, species, c, y)
+    _check_species(species, allow_empty)
     if 6 * c > Ly:
         raise ValueError("c too large for the periodic width Ly (6c > Ly)")
     V = np.pi / 6.0 * d_i**3

@@ -248,3 +248,18 @@ def store_fits(tier: str, root: Path) -> Path:
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     tmp.replace(path)
     return path
+
+
+def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
+    """The datasets a book page needs, read through the graph.  A need with nothing in the archive fails fast,
+    naming the product and the ``bidiseg build`` line that makes it (a partial series is returned, and says
+    what it lacks in its ``missing_phibar`` attribute)."""
+    out = {}
+    for need in FIGURES[fig]:
+        try:
+            out[need.label()] = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+        except LookupError as err:
+            raise LookupError(f"{fig} needs {need.label()} at tier {tier!r}, which is not in the archive: "
+                              f"run `bidiseg plan {fig} --tier {tier}` to see the cost, then "
+                              f"`bidiseg build {fig} --tier {tier}`") from err
+    return out

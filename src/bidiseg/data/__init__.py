@@ -79,7 +79,18 @@ def load(name: str, source: str = "auto", root: Path | None = None, **selectors)
                 except ConnectionError as err:
                     errors.append(str(err))
     if source == "regenerate":
-        errors.append("regeneration runs LAMMPS: use `bidiseg build` / `bidiseg regenerate SCENE --products`")
+        # run exactly the missing scenes and analysis through the build graph (hours at the laptop tier)
+        from .. import graph
+
+        tier = selectors.pop("tier", "laptop")
+        need = graph.Need.of(name, **selectors)
+        graph.FIGURES.setdefault("_load", []).append(need)
+        try:
+            graph.build(["_load"], tier, root=Path(root or archive_root()),
+                        runs=Path(os.environ.get("BIDISEG_RUNS", "runs")))
+        finally:
+            graph.FIGURES.pop("_load", None)
+        return load(name, source="shipped", root=root, tier=tier, **selectors)
     raise LookupError(f"{name} {selectors}: " + "; ".join(errors))
 
 
