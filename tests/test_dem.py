@@ -7,6 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from bidiseg import data
 from bidiseg.dem import catalogue, checks, deck, engine, products
 from bidiseg.dem.run import regenerate, run_dir
 from bidiseg.dem.scene import Contact
@@ -100,6 +101,16 @@ def test_smoke_shear_box_loses_no_atoms_through_flips_under_two_mpi_ranks(tmp_pa
     launch = json.loads((d / "provenance.json").read_text())["launches"][-1]["launch_line"]
     assert "mpiexec -n 2" in launch
     assert len(list((d / "dumps").glob("sample_*.txt"))) == sc.outputs.n_samples
+    # the products: g(r) of large pairs and phi_s(t, z), in their schemas, with provenance
+    g = data.validate(data.annotate(products.rdf_dataset(d), "rdf"), "rdf")
+    r, gr = g.r.values, g.g.values[0]
+    assert np.all(gr[r < 0.9 * sc.particles.R] == 0) and np.any(gr[r > sc.particles.R] > 0)  # excluded volume
+    # Lees-Edwards shear is imposed: the box tilt grows with strain and u(z) is the ramp gammadot z (+ a constant)
+    last = products.read_dump(sorted((d / "dumps").glob("sample_*.txt"))[-1])
+    slope = np.polyfit(last["z"], last["vx"], 1)[0]
+    assert abs(slope - sc.flow.gammadot) < 0.15 * sc.flow.gammadot, slope
+    st = data.validate(data.annotate(products.spacetime(d), "spacetime"), "spacetime")
+    assert st.phi_s.shape[0] == sc.outputs.n_samples and st.attrs["tier"] == "smoke"
 
 
 def test_launch_line_runs_on_a_cluster_style_mpiexec():

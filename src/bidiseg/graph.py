@@ -155,12 +155,19 @@ def format_plan(items: list[Item], tier: str) -> str:
 
 
 def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root: Path) -> Path:
-    if need.dataset != "profiles":
-        raise NotImplementedError(f"analysis for {need.dataset} is not written yet")
-    ds = products.series(run_dirs, c=dict(need.params).get("c"))
-    rel = f"{tier}/profiles_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+    c = dict(need.params).get("c")
+    tag = "_".join(f"{k}{v:g}" for k, v in need.selectors)
+    if need.dataset == "profiles":
+        ds = products.series(run_dirs, c=c)
+    elif need.dataset == "spacetime":
+        ds = products.spacetime(run_dirs[0], c=0.2 if c is None else c)
+    elif need.dataset == "rdf":
+        ds = products.rdf_dataset(run_dirs[0])
+    else:
+        raise KeyError(f"no analysis for {need.dataset}")
+    rel = f"{tier}/{need.dataset}_{tag}.nc"
     sel = dict(need.sel, tier=tier)
-    path = data.save(ds, "profiles", rel, sel, root)
+    path = data.save(ds, need.dataset, rel, sel, root)
     reg = data.Registry(root)
     entries = reg.entries()
     for e in entries:

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["RDF", "compute", "pair_distances"]
+__all__ = ["RDF", "compute", "pair_distances", "wrap"]
 
 
 @dataclass
@@ -40,6 +40,17 @@ def _cell(box: dict) -> tuple[NDArray, NDArray]:
                   [box.get("xz", 0.0), box.get("yz", 0.0), box["Lz"]]])
     origin = np.array([box.get("xlo", 0.0), box.get("ylo", 0.0), box.get("zlo", 0.0)])
     return H, origin
+
+
+def wrap(pos: ArrayLike, box: dict) -> NDArray:
+    """Map positions into the (possibly tilted) periodic cell: LAMMPS dumps hold atoms slightly outside it
+    between re-neighbourings.  Non-periodic axes are left alone."""
+    pos = np.asarray(pos, dtype=float)
+    H, origin = _cell(box)
+    frac = (pos - origin) @ np.linalg.inv(H)
+    periodic = np.array(box.get("periodic", (True, True, True)))
+    frac[:, periodic] -= np.floor(frac[:, periodic])
+    return frac @ H + origin
 
 
 def _check(pos: NDArray, box: dict, r_max: float) -> NDArray:

@@ -26,7 +26,7 @@ TIERS: dict[str, dict] = {
 
 #: Lees–Edwards boxes per tier (in d^l) and the simulated strain
 SHEAR_TIERS: dict[str, dict] = {
-    "smoke": {"box": (4, 2, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
+    "smoke": {"box": (4, 3, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
     "mini": {"box": (12, 4, 6), "t_c": 0.0025, "strain": 80.0, "samples": (29, 0.5)},
     "laptop": {"box": (24, 6, 8), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
     "paper": {"box": (48, 10, 12), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},

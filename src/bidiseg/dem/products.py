@@ -25,12 +25,15 @@ def read_dump(path: Path) -> dict[str, np.ndarray]:
     with open(path) as fh:
         lines = fh.readlines()
     i_box = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS"))
-    bounds = np.array([[float(v) for v in lines[i_box + k].split()[:2]] for k in (1, 2, 3)])
+    rows = [[float(v) for v in lines[i_box + k].split()] for k in (1, 2, 3)]
+    bounds = np.array([r[:2] for r in rows])
     i_atoms = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
     cols = lines[i_atoms].split()[2:]
     data = np.loadtxt(lines[i_atoms + 1 :], ndmin=2)
     out = {c: data[:, k] for k, c in enumerate(cols)}
     out["_box"] = bounds
+    if len(rows[0]) == 3:  # triclinic: xlo_bound xhi_bound xy / ylo_bound yhi_bound xz / zlo zhi yz
+        out["_tilt"] = np.array([rows[0][2], rows[1][2], rows[2][2]])
     return out
 
 
@@ -144,3 +147,92 @@ def make_products(run_dir: Path) -> list[Path]:
     ds.to_netcdf(tmp, engine="h5netcdf")
     tmp.replace(out)
     return [out]
+
+
+def _box_from_dump(d: dict) -> dict:
+    """LAMMPS dump box (bounds with tilt for triclinic) -> the box dict of bidiseg.rdf."""
+    b = d["_box"]
+    xlo_b, xhi_b = b[0, 0], b[0, 1]
+    tilt = d.get("_tilt", np.zeros(3))
+    xy, xz, yz = tilt
+    xlo = xlo_b - min(0.0, xy, xz, xy + xz)
+    xhi = xhi_b - max(0.0, xy, xz, xy + xz)
+    ylo, yhi = b[1, 0] - min(0.0, yz), b[1, 1] - max(0.0, yz)
+    return {"Lx": xhi - xlo, "Ly": yhi - ylo, "Lz": b[2, 1] - b[2, 0], "xy": xy, "xz": xz, "yz": yz,
+            "xlo": xlo, "ylo": ylo, "zlo": b[2, 0]}
+
+
+def spacetime(run_dir: Path, c: float = 0.2) -> xr.Dataset:
+    """phi_s(t, z) and u(t, z) at fine coarse-graining (figures 5-7) from the space-time dumps of a run
+    (chute: spacetime_*.txt during the flow; shear: sample_*.txt)."""
+    scene, state, prov = run_info(run_dir)
+    R = scene.particles.R
+    files = sorted((run_dir / "dumps").glob("spacetime_*.txt")) or sorted((run_dir / "dumps").glob("sample_*.txt"))
+    if not files:
+        raise RuntimeError(f"{run_dir}: no space-time dumps (the scene did not request them)")
+    first = read_dump(files[0])
+    box = _box_from_dump(first)
+    chute = scene.flow.kind == "inclined_plane"
+    z0 = float(np.percentile((d := read_dump(run_dir / "dumps" / "base.txt"))["z"] + d["diameter"] / 2, 95)) if chute else box["zlo"]
+    ztop = (first["z"].max() - z0 + 3 * c + 1) if chute else box["Lz"]
+    z = np.arange(0.0, ztop, DZ)
+    every = scene.outputs.spacetime_every if chute else scene.outputs.sample_every
+    t = (np.arange(len(files)) + 1) * every
+    phi, u = [], []
+    for f in files:
+        dd = read_dump(f)
+        zi = dd["z"] - z0
+        sp = (dd["type"] == 2).astype(float)
+        p = coarse.profile_1d(zi, dd["diameter"], sp, box["Lx"], box["Ly"], z, c)
+        phi.append(p.phi_s)
+        u.append(coarse.velocity_1d(zi, dd["diameter"], dd["vx"], box["Lx"], box["Ly"], z, c) if "vx" in dd
+                 else np.full_like(z, np.nan))
+    launch = prov["launches"][-1]
+    return xr.Dataset(
+        {"phi_s": (("t", "z"), np.array(phi)), "u": (("t", "z"), np.array(u))},
+        coords={"t": t, "z": z},
+        attrs=_provenance(scene, launch) | {"R": R, "c": c},
+    )
+
+
+def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, float], ...] | None = None) -> xr.Dataset:
+    """Large-pair g(r) (3.1) of a shear run, time-averaged over its snapshots (the paper: 29 over 14/gammadot),
+    one ``state`` per strain window."""
+    from .. import rdf as rdf_mod
+
+    scene, state, prov = run_info(run_dir)
+    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    if not files:
+        raise RuntimeError(f"{run_dir}: no snapshots")
+    every = scene.outputs.sample_every
+    strain = (np.arange(len(files)) + 1) * every * scene.flow.gammadot
+    windows = windows or ((float(strain[0]), float(strain[-1])),)
+    R = scene.particles.R
+    g, labels = [], []
+    for lo, hi in windows:
+        sel = [f for f, s in zip(files, strain) if lo - 1e-9 <= s <= hi + 1e-9]
+        frames, boxes = [], []
+        for f in sel:
+            d = read_dump(f)
+            box = _box_from_dump(d)
+            large = d["type"] == 2
+            frames.append(rdf_mod.wrap(np.column_stack([d["x"][large], d["y"][large], d["z"][large]]), box))
+            boxes.append(box)
+        r_max = min(min(b["Lx"], b["Ly"], b["Lz"]) for b in boxes) / 2 * 0.999
+        res = rdf_mod.compute(frames, boxes, r_max=min(r_max, 3 * R), dr=dr)
+        g.append(res.g)
+        labels.append(f"strain {lo:g}-{hi:g}")
+    launch = prov["launches"][-1]
+    return xr.Dataset(
+        {"g": (("state", "r"), np.array(g))},
+        coords={"r": res.r, "state": labels},
+        attrs=_provenance(scene, launch) | {"R": R, "dr": dr, "n_snapshots": len(files), "window": json.dumps(windows)},
+    )
+
+
+def _provenance(scene: Scene, launch: dict) -> dict:
+    return {"source": "regenerated", "tier": scene.tier, "scene": f"{scene.name}-{scene.key()}",
+            "lammps_version": launch["lammps_version"], "deck_hash": launch["deck_hash"], "seeds": json.dumps([scene.seed]),
+            "ranks": json.dumps([launch["ranks"]]), "threads": json.dumps([launch["threads"]]),
+            "bidiseg_version": __version__,
+            "note": "Regenerated by bidiseg with LAMMPS; NOT the paper's data (see the paper's Zenodo record)."}

@@ -66,9 +66,12 @@ class Worker:
         return float(self.lmp.get_thermo("step")) * self.dt
 
     def run_for(self, duration: float, first: bool) -> float:
+        """Run ``duration`` with a full setup every chunk.  Skipping it ("run N pre no") is unsafe here:
+        fix deform takes its tilt from the start of each run and resets it only in setup, so chunked Lees-Edwards
+        runs never accumulated shear; the setup costs one neighbour build per chunk of thousands of steps."""
         steps = int(round(duration / self.dt))
         t0 = time.perf_counter()
-        self.lmp.command(f"run {steps}" + ("" if first else " pre no post no"))
+        self.lmp.command(f"run {steps} post no")
         return time.perf_counter() - t0
 
     def save(self) -> None:
