@@ -39,7 +39,8 @@ def main() -> None:
             wrapped = fb.wrap(pos)
             t_ours = best(lambda: rdf.compute(pos, box, r_max=r_max, dr=0.01))
             t_freud = best(lambda: fr.compute((fb, wrapped)))
-            rows.append({"N": N, "xz": xz, "ours_s": t_ours, "freud_s": t_freud, "ratio_ours_over_freud": t_ours / t_freud})
+            rows.append({"N": N, "xz": xz, "ours_s": t_ours, "freud_s": t_freud,
+                         "ratio_ours_over_freud": t_ours / t_freud})
             print(f"N={N} xz={xz}: ours {t_ours:.4f} s, freud {t_freud:.4f} s, ours/freud = {t_ours / t_freud:.2f}")
     (OUT / "rdf.json").write_text(json.dumps(rows, indent=1))
 

@@ -46,23 +46,28 @@ def run_info(run_dir: Path) -> tuple[Scene, dict, dict]:
     return scene, state, prov
 
 
+def base_top(run_dir: Path) -> float:
+    """Height of the top of the frozen base: the 95th percentile of z_i + d_i/2 over the base grains."""
+    base = read_dump(run_dir / "dumps" / "base.txt")
+    return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
+
+
 def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
     """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run (c defaults to 0.8 d^l)."""
     scene, state, _ = run_info(run_dir)
     R = scene.particles.R
     c = 0.8 * R if c is None else c
-    base = read_dump(run_dir / "dumps" / "base.txt")
-    base_top = float(np.percentile(base["z"] + base["diameter"] / 2, 95))
+    z_base = base_top(run_dir)
     samples = sorted((run_dir / "dumps").glob("sample_*.txt"))
     if not samples:
         raise RuntimeError(f"{run_dir}: no sample dumps")
     Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
-    zmax = max(float(read_dump(s)["z"].max()) for s in samples[:1]) - base_top + 3 * c + 2 * R
+    zmax = max(float(read_dump(s)["z"].max()) for s in samples[:1]) - z_base + 3 * c + 2 * R
     z = np.arange(0.0, zmax, DZ)
     profs, us = [], []
     for s in samples:
         d = read_dump(s)
-        zi = d["z"] - base_top
+        zi = d["z"] - z_base
         sp = (d["type"] == 2).astype(float)
         profs.append(coarse.profile_1d(zi, d["diameter"], sp, Lx, Ly, z, c))
         if "vx" in d:
@@ -81,7 +86,7 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
     return xr.Dataset(
         {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", np.where(z <= h, u, np.nan)), "h": h},
         coords={"z": z},
-        attrs={"base_top": base_top, "c": c, "n_samples": len(samples), "steady_at": state.get("steady_at"),
+        attrs={"base_top": z_base, "c": c, "n_samples": len(samples), "steady_at": state.get("steady_at"),
                "wall_seconds": state["wall"], "n_atoms": state["n_atoms"]},
     )
 
@@ -173,7 +178,7 @@ def spacetime(run_dir: Path, c: float = 0.2) -> xr.Dataset:
     first = read_dump(files[0])
     box = _box_from_dump(first)
     chute = scene.flow.kind == "inclined_plane"
-    z0 = float(np.percentile((d := read_dump(run_dir / "dumps" / "base.txt"))["z"] + d["diameter"] / 2, 95)) if chute else box["zlo"]
+    z0 = base_top(run_dir) if chute else box["zlo"]
     ztop = (first["z"].max() - z0 + 3 * c + 1) if chute else box["Lz"]
     z = np.arange(0.0, ztop, DZ)
     every = scene.outputs.spacetime_every if chute else scene.outputs.sample_every
