@@ -44,12 +44,16 @@ def benchmarks(session: nox.Session) -> None:
 
 @nox.session(name="build-book", python=PY)
 def build_book(session: nox.Session) -> None:
-    """The HTML report (book/_build/html): executes every page; -W turns warnings and failing cells into errors."""
+    """The HTML report (book/_build/html): executes every page; -W turns warnings and failing cells into errors.
+
+    Pages read their data through bidiseg.graph: a product missing from the archive fails the build naming the
+    `bidiseg build` line that makes it; `nox -s build-book -- --regenerate` runs those simulations instead."""
     _install(session)
+    env = {"BIDISEG_REGENERATE": "1"} if "--regenerate" in session.posargs else {}
     if os.environ.get("CI"):
         # execution mode is "cache" in book/_config.yml; in CI every page runs afresh (force)
         shutil.rmtree(os.path.join("book", "_build", ".jupyter_cache"), ignore_errors=True)
-    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going")
+    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going", env=env)
 
 
 @nox.session(name="book-check", python=PY)

@@ -83,3 +83,9 @@ def test_changing_an_analysis_parameter_reruns_only_the_analysis(tmp_path, monke
 def test_unknown_dataset_producer():
     with pytest.raises(KeyError):
         graph.scenes_for(graph.Need.of("snapshots", R=3), "smoke")
+
+
+def test_a_page_missing_its_product_fails_fast_naming_the_build_line(tmp_path):
+    (tmp_path / "registry.txt").write_text("")
+    with pytest.raises(LookupError, match=r"bidiseg build fig14 --tier smoke"):
+        graph.require("fig14", "smoke", root=tmp_path)

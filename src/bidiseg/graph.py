@@ -261,11 +261,17 @@ def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
     """The datasets a book page needs, read through the graph.  A need with nothing in the archive fails fast,
     naming the product and the ``bidiseg build`` line that makes it (a partial series is returned, and says
     what it lacks in its ``missing_phibar`` attribute)."""
+    import os
+
     out = {}
     for need in FIGURES[fig]:
         try:
             out[need.label()] = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
         except LookupError as err:
+            if os.environ.get("BIDISEG_REGENERATE"):  # `nox -s build-book -- --regenerate`
+                build([fig], tier, root=root, runs=Path(os.environ.get("BIDISEG_RUNS", "runs")))
+                out[need.label()] = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+                continue
             raise LookupError(f"{fig} needs {need.label()} at tier {tier!r}, which is not in the archive: "
                               f"run `bidiseg plan {fig} --tier {tier}` to see the cost, then "
                               f"`bidiseg build {fig} --tier {tier}`") from err
