@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from bidiseg import data, fitting, paper
+from bidiseg import data, fitting, graph, paper
 
 ROOT = Path(__file__).resolve().parents[1] / "data"
 FITS = sorted(ROOT.glob("*/fits.json"))
@@ -26,7 +26,7 @@ def test_every_shipped_file_verifies_and_is_labelled_regenerated():
 def test_refit_reproduces_the_stored_parameters(fits_file, file, kind):
     entry = json.loads(fits_file.read_text())[file]
     assert entry["sha256"] == data.Registry(ROOT).hashes()[file]  # fitted to exactly this file
-    ds = data.load("profiles", root=ROOT, **entry["selectors"])
+    ds = graph.fitting_subset(data.load("profiles", root=ROOT, **entry["selectors"]), entry["excluded_phibar"])
     R = int(ds.attrs["R"])
     fit = fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
     stored = entry["fits"][kind]

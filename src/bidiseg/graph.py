@@ -229,6 +229,12 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     return log
 
 
+def fitting_subset(ds, excluded: list[float]):
+    """The series without the runs listed as known deviations (catalogue.KNOWN_DEVIATIONS)."""
+    keep = [pb for pb in ds.phibar.values if not any(abs(pb - x) < 1e-9 for x in excluded)]
+    return ds.sel(phibar=keep)
+
+
 def store_fits(tier: str, root: Path) -> Path:
     """Fit the cubic and quintic fluxes to every profile series of a tier (§6) and store the parameters, with
     the sha256 of the file they were fitted to, in ``<tier>/fits.json`` (written atomically)."""
@@ -240,6 +246,8 @@ def store_fits(tier: str, root: Path) -> Path:
         if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
             continue
         ds = data.load("profiles", root=root, **e["selectors"])
+        excluded = sorted(catalogue.deviations(tier, ds.attrs["R"], ds.attrs["theta"]))
+        ds = fitting_subset(ds, excluded)
         n_prof = int(np.sum(np.any(np.isfinite(ds["phi_s"].values), axis=1)))
         fits = {}
         for kind in ("cubic", "quintic"):
@@ -249,7 +257,8 @@ def store_fits(tier: str, root: Path) -> Path:
             f = fitting.fit_profiles(ds, flux=kind, x0=x0)
             fits[kind] = {"params": f.params, "stderr": f.stderr, "rms": f.rms, "n_points": f.n,
                           "n_profiles": n_prof, "success": f.success}
-        out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits}
+        out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits,
+                          "excluded_phibar": excluded}
     path = root / tier / "fits.json"
     tmp = path.with_name(".fits.json.tmp")
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")

@@ -89,3 +89,23 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
         sc = shear(Phi, tier)
         out[sc.name] = sc
     return out
+
+
+#: Runs whose regenerated result contradicts the paper at a given tier, with the measured reason.  Book pages
+#: assert that the runs violating a claim are exactly these (a new violation, or one that a longer run cures,
+#: fails the build), show them, and leave them out of quantitative comparisons.
+KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
+    "mini": {
+        (3, 25, 0.9): (
+            "small-on-top instead of large-on-top: the large grains start at the base and the flux near phi = 1 is "
+            "tiny (f3(0.9) = 0.0045 with Table 1), so after 800 time units they have not risen; the steady-state "
+            "detector's COM tolerance (0.1 d^l per 100 time units) is coarser than the remaining drift. "
+            "A transient, not a steady state: needs a longer run (or the laptop tier)."
+        ),
+    },
+}
+
+
+def deviations(tier: str, R: float, theta: float) -> dict[float, str]:
+    """Known deviations of one series at one tier: phibar -> reason."""
+    return {pb: why for (r, th, pb), why in KNOWN_DEVIATIONS.get(tier, {}).items() if r == R and th == theta}
