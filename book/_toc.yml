@@ -7,6 +7,9 @@ parts:
       - file: fig14
       - file: fig15
       - file: fig16
+  - caption: Layering experiments
+    chapters:
+      - file: fig11
   - caption: The continuum model
     chapters:
       - file: fig13

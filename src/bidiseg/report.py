@@ -68,3 +68,4 @@ def plot_model_vs_dem(ds: xr.Dataset, curves: dict):
     axes[0, 0].legend(fontsize=6)
     fig.tight_layout()
     return fig
+
