@@ -5,10 +5,12 @@ Writes results/coarse.json."""
 from __future__ import annotations
 
 import json
-import time
+import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
 import numpy as np
+from _timing import best  # noqa: E402
 
 from bidiseg import coarse
 
@@ -20,15 +22,6 @@ def naive(z_i, d_i, sp, Lx, Ly, z, c):
     r = z[None, :] - z_i[:, None]
     k = np.where(np.abs(r) <= 3 * c, np.exp(-0.5 * (r / c) ** 2) / (np.sqrt(2 * np.pi) * c), 0.0)
     return (V * (sp == 0)) @ k / (Lx * Ly), (V * (sp == 1)) @ k / (Lx * Ly)
-
-
-def best(f, n=3):
-    t = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        t = min(t, time.perf_counter() - t0)
-    return t
 
 
 def main() -> None:

@@ -4,24 +4,17 @@ Writes results/rdf.json."""
 from __future__ import annotations
 
 import json
-import time
+import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
 import freud
 import numpy as np
+from _timing import best  # noqa: E402
 
 from bidiseg import rdf
 
 OUT = Path(__file__).parent / "results"
-
-
-def best(f, n=5):
-    t = np.inf
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        t = min(t, time.perf_counter() - t0)
-    return t
 
 
 def main() -> None:
@@ -37,8 +30,8 @@ def main() -> None:
             fb = freud.box.Box(L, L, L, xz=xz / L)
             fr = freud.density.RDF(bins=int(r_max / 0.01), r_max=r_max, normalization_mode="finite_size")
             wrapped = fb.wrap(pos)
-            t_ours = best(lambda: rdf.compute(pos, box, r_max=r_max, dr=0.01))
-            t_freud = best(lambda: fr.compute((fb, wrapped)))
+            t_ours = best(lambda: rdf.compute(pos, box, r_max=r_max, dr=0.01), n=5)
+            t_freud = best(lambda: fr.compute((fb, wrapped)), n=5)
             rows.append({"N": N, "xz": xz, "ours_s": t_ours, "freud_s": t_freud,
                          "ratio_ours_over_freud": t_ours / t_freud})
             print(f"N={N} xz={xz}: ours {t_ours:.4f} s, freud {t_freud:.4f} s, ours/freud = {t_ours / t_freud:.2f}")
