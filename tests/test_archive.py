@@ -28,8 +28,12 @@ def test_refit_reproduces_the_stored_parameters(fits_file, file, kind):
     assert entry["sha256"] == data.Registry(ROOT).hashes()[file]  # fitted to exactly this file
     ds = graph.fitting_subset(data.load("profiles", root=ROOT, **entry["selectors"]), entry["excluded_phibar"])
     R = int(ds.attrs["R"])
-    fit = fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
     stored = entry["fits"][kind]
+    if "failed" in stored:  # stored as not identifiable from these profiles: the refit must fail the same way
+        with pytest.raises(RuntimeError, match="least squares failed"):
+            fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
+        return
+    fit = fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
     for k, v in stored["params"].items():
         assert fit.params[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
     dist = {k: f"{fit.params[k]:.3g} (Table 1: {paper.TABLE1[(R, kind)][k]})" for k in fit.params}

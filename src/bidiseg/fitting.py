@@ -149,8 +149,11 @@ def fit_profiles(
                   options={"xatol": 1e-5, "fatol": 1e-12, "maxiter": 4000, "maxfev": 8000, "adaptive": True})
     if not np.isfinite(nm.fun):
         raise RuntimeError("fit_profiles: Nelder-Mead found no admissible parameters")
-    lsq = least_squares(lambda x: _residuals(flux, x, pts, data, D0), nm.x, method="lm", xtol=1e-14,
-                        ftol=1e-15, gtol=1e-15, diff_step=1e-7)
+    # trust-region reflective with bounds: A, B1 > 0 and phi_n, B2 > 0 (the flux rejects other values)
+    lower = np.array([1e-12 if k in ("A", "B1", "phi_n", "B2") else -np.inf for k in names])
+    x_nm = np.maximum(nm.x, lower * 10)
+    lsq = least_squares(lambda x: _residuals(flux, x, pts, data, D0), x_nm, method="trf", bounds=(lower, np.inf),
+                        xtol=1e-14, ftol=1e-15, gtol=1e-15, diff_step=1e-7)
     if lsq.status <= 0:
         raise RuntimeError(f"fit_profiles: least squares failed: {lsq.message}")
     x = lsq.x
@@ -185,7 +188,9 @@ def _bootstrap(kind, x, pts, data, resid, D0, B, seed) -> dict[str, tuple[float,
     draws = []
     for _ in range(B):
         y = fitted + rng.choice(resid, size=len(resid), replace=True)
-        sol = least_squares(lambda xx, y=y: _model(kind, xx, pts, D0) - y, x, method="lm", xtol=1e-12, ftol=1e-12)
+        lower = np.array([1e-12 if k in ("A", "B1", "phi_n", "B2") else -np.inf for k in PARAM_NAMES[kind]])
+        sol = least_squares(lambda xx, y=y: _model(kind, xx, pts, D0) - y, x, method="trf", bounds=(lower, np.inf),
+                            xtol=1e-12, ftol=1e-12)
         draws.append(sol.x)
     draws = np.array(draws)
     lo, hi = np.percentile(draws, [2.5, 97.5], axis=0)

@@ -254,7 +254,11 @@ def store_fits(tier: str, root: Path) -> Path:
             if n_prof < len(fitting.PARAM_NAMES[kind]):
                 continue  # fewer profiles than parameters: no fit
             x0 = paper.TABLE1.get((int(ds.attrs["R"]), kind))
-            f = fitting.fit_profiles(ds, flux=kind, x0=x0)
+            try:
+                f = fitting.fit_profiles(ds, flux=kind, x0=x0)
+            except RuntimeError as err:  # e.g. phi_n not identifiable without profiles on both sides of it
+                fits[kind] = {"failed": str(err), "n_profiles": n_prof}
+                continue
             fits[kind] = {"params": f.params, "stderr": f.stderr, "rms": f.rms, "n_points": f.n,
                           "n_profiles": n_prof, "success": f.success}
         out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits,
