@@ -19,7 +19,7 @@ from . import paper
 from .model import Flux, flux_from_params
 from .steady import Solver
 
-__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "PARAM_NAMES"]
+__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms", "PARAM_NAMES"]
 
 PARAM_NAMES = {"cubic": ("A", "phi_n"), "quintic": ("B1", "B2", "B3", "B4"), "quadratic": ("A",)}
 _DEFAULT_X0 = {
@@ -67,7 +67,7 @@ class FitResult:
         return float(np.sqrt(self.rss / self.n))
 
 
-def _thin(z: NDArray, spacing: float) -> NDArray:
+def thin(z: NDArray, spacing: float) -> NDArray:
     """Indices of z (sorted) taken greedily so consecutive points are at least ``spacing`` apart."""
     keep = []
     last = -np.inf
@@ -94,7 +94,7 @@ def fit_points(ds: xr.Dataset, spacing: float) -> FitPoints:
             raise ValueError(f"h must be finite and > 0 (phibar={pb}), got {h}")
         ok = np.isfinite(phi[i]) & (zc >= 0) & (zc < h)
         zi, pi = zc[ok], phi[i][ok]
-        idx = _thin(zi, spacing)
+        idx = thin(zi, spacing)
         Z.append(zi[idx])
         P.append(pi[idx])
     return FitPoints(np.asarray(pbs, float), np.asarray(hs, float), Z, P)
