@@ -4,12 +4,15 @@ parts:
   - caption: Segregation (DEM, regenerated)
     chapters:
       - file: fig02
+      - file: fig03
       - file: fig14
       - file: fig15
       - file: fig16
+      - file: fig19
   - caption: Layering experiments
     chapters:
       - file: fig11
+      - file: fig12
   - caption: The continuum model
     chapters:
       - file: fig13

@@ -62,3 +62,20 @@ def test_layering_range():
     assert lo == pytest.approx(np.interp(10.0, Z, np.linspace(0.2, 0.9, len(Z))), abs=1e-3) and hi > lo
     with pytest.raises(ValueError):
         layers.layering_range([layers.classify(Z, np.full_like(Z, 0.5), np.full_like(Z, 0.5), DL)])
+
+
+def test_stripes_hold_a_layered_packing_and_not_a_random_one():
+    """Grains centred in bands of width w lie wholly inside them; uniformly placed ones do with
+    probability (w - d) / w (the random control of the stripe method)."""
+    from bidiseg.layers import stripes, wholly_within
+
+    w, d = 7.6, 6.0
+    edges = stripes(top=80.0, width=w, n=8)
+    assert edges[0] == 80.0 and np.allclose(np.diff(edges), -w) and len(edges) == 9
+    centres = edges[:-1] - w / 2
+    assert wholly_within(centres, np.full(8, d), edges).all()
+    z = np.random.default_rng(3).uniform(edges[-1], edges[0], 200_000)
+    frac = wholly_within(z, np.full(z.size, d), edges).mean()
+    assert abs(frac - (w - d) / w) < 0.005, frac
+    with pytest.raises(ValueError):
+        stripes(10.0, 0.0)

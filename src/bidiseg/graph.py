@@ -59,25 +59,34 @@ FIGURES: dict[str, list[Need]] = {
     "fig15": [_profiles(6, 25)],
     "fig16": [_profiles(3, 25), _profiles(6, 25)],
     "fig17": [_profiles(3, 23), _profiles(3, 27), _profiles(6, 23), _profiles(6, 27)],
-    "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
-    "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
     "fig07": [Need.of("spacetime", R=6, Phi=0.63)],
     "fig09": [Need.of("rdf", R=6, Phi=0.63)],
     "fig10": [Need.of("rdf", R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI],
+    "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R, pb, th in paper.TABLE2 if pb == 0.7 and th == 25],
+    "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4)],
+    "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
+    "fig12": [Need.of("snapshots", R=6, theta=25, phibar=0.5), Need.of("cgscan", R=6, theta=25)],
+    "fig19": [Need.of("cgscan", R=3, theta=25), Need.of("cgscan", R=6, theta=25)],
     "fig13": [],
     "fig18": [],
 }
+
+#: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
+SERIES = ("profiles", "cgscan")
 
 
 def scenes_for(need: Need, tier: str) -> list[Scene]:
     """The catalogue scenes whose runs make this dataset."""
     cat = catalogue.catalogue(tier)
     s = need.sel
-    if need.dataset == "profiles":
+    if need.dataset in SERIES:
         return [sc for sc in cat.values() if sc.name.startswith("chute") and not sc.particles.intruder
                 and sc.particles.R == s["R"] and sc.flow.theta == s["theta"]]
-    if need.dataset == "spacetime" and "theta" in s:
-        return [catalogue.chute(s["R"], s["phibar"], s["theta"], tier, spacetime=True)]
+    if need.dataset in ("spacetime", "snapshots") and "theta" in s:
+        name = f"chute_R{s['R']:g}_phi{s['phibar']:g}_th{s['theta']:g}"
+        if name not in cat:
+            raise KeyError(f"no catalogue run {name} for {need.label()}")
+        return [cat[name]]
     if need.dataset in ("spacetime", "rdf", "field2d"):
         return [cat[f"shear_R6_Phi{s['Phi']:g}"]]
     raise KeyError(f"no producer for {need.label()}")
@@ -159,6 +168,10 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
     tag = "_".join(f"{k}{v:g}" for k, v in need.selectors)
     if need.dataset == "profiles":
         ds = products.series(run_dirs, c=c)
+    elif need.dataset == "cgscan":
+        ds = products.cgscan(run_dirs)
+    elif need.dataset == "snapshots":
+        ds = products.snapshots(run_dirs[0])
     elif need.dataset == "spacetime":
         ds = products.spacetime(run_dirs[0], c=0.2 if c is None else c)
     elif need.dataset == "rdf":
@@ -168,12 +181,7 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
     rel = f"{tier}/{need.dataset}_{tag}.nc"
     sel = dict(need.sel, tier=tier)
     path = data.save(ds, need.dataset, rel, sel, root)
-    reg = data.Registry(root)
-    entries = reg.entries()
-    for e in entries:
-        if e["file"] == rel:
-            e["key"] = key
-    reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
+    _key_entry(rel, key, root)
     return path
 
 
@@ -197,32 +205,47 @@ def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Pat
     return done
 
 
+def _key_entry(rel: str, key: str, root: Path) -> None:
+    reg = data.Registry(root)
+    entries = reg.entries()
+    for e in entries:
+        if e["file"] == rel:
+            e["key"] = key
+    reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
+
+
 def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[str]:
-    """Store every profile series with at least one finished run into the archive.  A complete series gets
-    its product key (so plan/build see it as present); a partial one is stored without it (plan still lists
-    the missing scenes) and says which phibar it lacks."""
+    """Store every product whose runs have finished.  A series (profiles, cgscan) is stored as soon as one of its
+    runs is done: complete, it gets its product key (so plan/build see it as present); partial, it is stored
+    without it (plan still lists the missing scenes) and says which phibar it lacks.  A one-run product
+    (snapshots, chute space-time) is stored when its run is done."""
     from .dem.run import run_dir, state
 
     root = Path(root or data.archive_root())
     log = []
-    needs = {n for f in FIGURES.values() for n in f if n.dataset == "profiles"}
-    for need in sorted(needs, key=lambda n: n.selectors):
-        scenes = scenes_for(need, tier)
+    needs = {n for f in FIGURES.values() for n in f if n.dataset in SERIES or "theta" in n.sel}
+    for need in sorted(needs, key=lambda n: (n.dataset, n.selectors)):
+        try:
+            scenes = scenes_for(need, tier)
+        except KeyError:
+            continue
         done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
         if not done:
             continue
-        ds = products.series([run_dir(sc, runs) for sc in done])
         missing = sorted(sc.particles.phibar for sc in scenes if sc not in done)
+        if need.dataset not in SERIES:
+            if missing:
+                continue
+            path = default_analysis(need, [run_dir(sc, runs) for sc in done], product_key(need, tier), tier, root)
+            log.append(f"{path.relative_to(root)}: complete")
+            continue
+        dirs = [run_dir(sc, runs) for sc in done]
+        ds = products.series(dirs) if need.dataset == "profiles" else products.cgscan(dirs)
         ds.attrs["missing_phibar"] = json.dumps(missing)
-        rel = f"{tier}/profiles_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
-        data.save(ds, "profiles", rel, dict(need.sel, tier=tier), root)
+        rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        data.save(ds, need.dataset, rel, dict(need.sel, tier=tier), root)
         if not missing:
-            reg = data.Registry(root)
-            entries = reg.entries()
-            for e in entries:
-                if e["file"] == rel:
-                    e["key"] = product_key(need, tier)
-            reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
+            _key_entry(rel, product_key(need, tier), root)
         log.append(f"{rel}: {len(done)} runs" + (f", missing phibar {missing}" if missing else ", complete"))
     if log:
         store_fits(tier, root)
@@ -268,6 +291,16 @@ def store_fits(tier: str, root: Path) -> Path:
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     tmp.replace(path)
     return path
+
+
+def require_one(need: Need, tier: str, root: Path | None = None):
+    """One dataset of a page, read through the graph (LookupError, naming the build line, when absent)."""
+    fig = next((f for f, needs in FIGURES.items() if need in needs), None)
+    try:
+        return data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+    except LookupError as err:
+        raise LookupError(f"{need.label()} at tier {tier!r} is not in the archive: run "
+                          f"`bidiseg build {fig} --tier {tier}`") from err
 
 
 def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:

@@ -61,3 +61,25 @@ def layering_range(results: list[Layers]) -> tuple[float, float]:
     if len(vals) == 0:
         raise ValueError("no layers in any run")
     return float(vals.min()), float(vals.max())
+
+
+# --- the stripe method of figure 12(c) -----------------------------------------------------------------------
+
+#: figure 12(c): bands 1.9 mm high; with the experiment's mean small diameter 0.25 mm (200-300 um) that is
+#: 7.6 d^s, about d^l plus one or two d^s at R = 6 (§3.3)
+STRIPE_WIDTH_MM, SMALL_DIAMETER_MM = 1.9, 0.25
+
+
+def stripes(top: float, width: float, n: int = 8) -> NDArray:
+    """Edges of ``n`` equal bands of height ``width`` laid down from ``top`` (figure 12c), top first."""
+    if not (np.isfinite(top) and np.isfinite(width) and width > 0 and n >= 1):
+        raise ValueError("top and width must be finite, width > 0 and n >= 1")
+    return top - width * np.arange(n + 1)
+
+
+def wholly_within(z: ArrayLike, d: ArrayLike, edges: ArrayLike) -> NDArray:
+    """For each grain (centre z, diameter d), whether it lies wholly inside one band of ``edges``."""
+    z, d, edges = (np.asarray(a, dtype=float) for a in (z, d, edges))
+    lo, hi = np.sort(edges)[:-1], np.sort(edges)[1:]
+    inside = (z[:, None] - d[:, None] / 2 >= lo[None, :]) & (z[:, None] + d[:, None] / 2 <= hi[None, :])
+    return inside.any(axis=1)

@@ -69,3 +69,50 @@ def plot_model_vs_dem(ds: xr.Dataset, curves: dict):
     fig.tight_layout()
     return fig
 
+
+
+def render_snapshot(ax, snap: xr.Dataset, frame: int = -1, view: str = "xz"):
+    """Draw one frame of a ``snapshots`` dataset as the paper's renders: large grains red, small ones white and
+    partially transparent, true sizes in data units, far grains first (``view`` "xz" = side, "xy" = from above).
+    Returns the axes."""
+    import numpy as np
+    from matplotlib.collections import EllipseCollection
+
+    a, b, depth = {"xz": ("x", "z", "y"), "xy": ("x", "y", "z")}[view]
+    s = snap.isel(frame=frame)
+    order = np.argsort(s[depth].values)
+    d = s.d.values[order]
+    large = s.species.values[order] == 1
+    face = np.where(large[:, None], [[0.80, 0.10, 0.10, 1.0]], [[1.0, 1.0, 1.0, 0.35]])
+    edge = np.where(large[:, None], [[0.45, 0.0, 0.0, 1.0]], [[0.55, 0.55, 0.55, 0.5]])
+    xy = np.column_stack([s[a].values[order], s[b].values[order]])
+    ax.add_collection(EllipseCollection(d, d, np.zeros_like(d), units="xy", offsets=xy, offset_transform=ax.transData,
+                                        facecolors=face, edgecolors=edge, linewidths=0.3))
+    ax.set_xlim(xy[:, 0].min() - 1, xy[:, 0].max() + 1)
+    ax.set_ylim(xy[:, 1].min() - 1, xy[:, 1].max() + 1)
+    ax.set_aspect("equal")
+    ax.set_facecolor("0.15")
+    ax.set_xlabel(f"${a} / d^s$")
+    ax.set_ylabel(f"${b} / d^s$")
+    return ax
+
+
+def hue_shift_bands(fig, ax, edges, shift: float = 2 / 3):
+    """Figure 12(c)'s stripe method on a rendered figure: rasterise ``fig`` and rotate the hue of every other band
+    between ``edges`` (data z on ``ax``, top band unshifted) by ``shift`` turns (red -> blue for 2/3; white and grey
+    have no hue and stay).  Returns the rendered and the banded RGB images as float arrays."""
+    import numpy as np
+    from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
+
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[..., :3] / 255.0
+    hsv = rgb_to_hsv(img)
+    height = img.shape[0]
+    x0, x1 = ax.get_window_extent().x0, ax.get_window_extent().x1
+    for k in range(1, len(edges) - 1, 2):
+        (_, y_top), (_, y_bot) = ax.transData.transform([(0, edges[k]), (0, edges[k + 1])])
+        r0, r1 = int(round(height - y_top)), int(round(height - y_bot))
+        c0, c1 = int(round(x0)), int(round(x1))
+        band = hsv[max(r0, 0):max(r1, 0), c0:c1]
+        band[..., 0] = (band[..., 0] + shift) % 1.0
+    return img, hsv_to_rgb(hsv)

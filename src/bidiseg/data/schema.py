@@ -42,14 +42,24 @@ SCHEMAS: dict[str, dict] = {
     },
     "snapshots": {
         "vars": {
-            "x": (("particle",), LENGTH, "x position"),
-            "y": (("particle",), LENGTH, "y position"),
-            "z": (("particle",), LENGTH, "z position"),
-            "d": (("particle",), LENGTH, "diameter"),
-            "species": (("particle",), ONE, "0 = small, 1 = large"),
+            "x": (("frame", "particle"), LENGTH, "down-slope / flow position x"),
+            "y": (("frame", "particle"), LENGTH, "cross-slope / vorticity position y"),
+            "z": (("frame", "particle"), LENGTH, "slope-normal height above the top of the base"),
+            "d": (("frame", "particle"), LENGTH, "diameter"),
+            "species": (("frame", "particle"), ONE, "0 = small, 1 = large"),
         },
-        "coords": {},
+        "coords": {"t": (TIME, "time since the flow started")},
         "attrs": ["R", "Lx", "Ly"],
+    },
+    "cgscan": {
+        "vars": {
+            "phi_s": (("phibar", "c"), ONE, "phi^s at z = z_probe against the coarse-graining width c (B1, B2)"),
+            "z_probe": (("phibar",), LENGTH, "height where phi^s(c) is taken (mid-depth, h/2)"),
+            "phi_s_fine": (("phibar", "z"), ONE, "phi^s(z) coarse-grained at c = c_fine, time-averaged"),
+        },
+        "coords": {"phibar": (ONE, "bulk small-particle fraction phibar^s"), "c": (LENGTH, "coarse-graining width"),
+                   "z": (LENGTH, "slope-normal height above the base")},
+        "attrs": ["R", "theta", "c_fine"],
     },
 }
 

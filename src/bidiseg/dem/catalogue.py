@@ -2,9 +2,11 @@
 
 Tiers trade accuracy for wall time; what each costs is measured, not assumed (the book's "What DEM accuracy
 costs" page).  ``paper`` is Appendix A: 12 x 8 d^l boxes, 60 rho d^s per area, t_c = 0.005 (a cluster job).
-``laptop`` is ~1 h per chute scene on 2 cores.  ``mini`` is what this project's shipped archive was made at
-so far: thin boxes, a third of the paper's depth and a 8x softer contact (t_c = 0.04, still 1/25 of the shear
-time).  ``smoke`` runs in CI (< 3 min per scene) and only checks directions.
+``laptop`` (6 x 4 d^l, the paper's depth, t_c = 0.02) is estimated at 5-20 core-hours per chute scene
+(`bidiseg plan`), beyond one session on this 2-core machine.  ``mini`` is what this project's shipped archive
+was made at: thin boxes, a third of the paper's depth and a 8x softer contact (t_c = 0.04, still 1/25 of the
+shear time).  ``midi`` is ``mini`` with the contact twice as stiff (t_c = 0.02): one step along the paper's
+accuracy axis at twice the cost.  ``smoke`` runs in CI (< 3 min per scene) and only checks directions.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ TIERS: dict[str, dict] = {
               "steady": S.Steady(window=20.0, t_min=40.0, t_max=60.0), "samples": (3, 10.0)},
     "mini": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0, "u0": 10.0,
              "steady": S.Steady(window=100.0, t_min=200.0, t_max=800.0), "samples": (10, 20.0)},
+    "midi": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.02, "settle": 20.0, "u0": 10.0,
+             "steady": S.Steady(window=100.0, t_min=200.0, t_max=800.0), "samples": (10, 20.0)},
     "laptop": {"box": ((6, 4), (5, 3)), "mass": 60.0, "t_c": 0.02, "settle": 30.0,
                "steady": S.Steady(window=100.0, t_min=400.0, t_max=2500.0), "samples": (10, 100.0)},
     "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
@@ -28,6 +32,7 @@ TIERS: dict[str, dict] = {
 SHEAR_TIERS: dict[str, dict] = {
     "smoke": {"box": (4, 3, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
     "mini": {"box": (12, 4, 6), "t_c": 0.0025, "strain": 80.0, "samples": (29, 0.5)},
+    "midi": {"box": (12, 4, 6), "t_c": 0.0025, "strain": 80.0, "samples": (29, 0.5)},
     "laptop": {"box": (24, 6, 8), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
     "paper": {"box": (48, 10, 12), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
 }
@@ -96,6 +101,11 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
 #: fails the build), show them, and leave them out of quantitative comparisons.
 KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
     "mini": {
+        (3, 25, 0.7): (
+            "not a steady state: no plateau by t_max = 800 (the detector never fired), and phi_s still rises from "
+            "0.75 just above the base to 0.83 at mid-depth before falling to the large-particle surface -- large "
+            "grains that started low have not all risen yet.  Its surface is large-particle, as the paper's."
+        ),
         (3, 25, 0.9): (
             "small-on-top instead of large-on-top: the large grains start at the base and the flux near phi = 1 is "
             "tiny (f3(0.9) = 0.0045 with Table 1), so after 800 time units they have not risen; the steady-state "

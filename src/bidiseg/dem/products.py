@@ -27,11 +27,14 @@ def read_dump(path: Path) -> dict[str, np.ndarray]:
     i_box = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS"))
     rows = [[float(v) for v in lines[i_box + k].split()] for k in (1, 2, 3)]
     bounds = np.array([r[:2] for r in rows])
+    i_step = next((i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")), None)
     i_atoms = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
     cols = lines[i_atoms].split()[2:]
     data = np.loadtxt(lines[i_atoms + 1 :], ndmin=2)
     out = {c: data[:, k] for k, c in enumerate(cols)}
     out["_box"] = bounds
+    if i_step is not None:
+        out["_step"] = int(lines[i_step + 1])
     if len(rows[0]) == 3:  # triclinic: xlo_bound xhi_bound xy / ylo_bound yhi_bound xz / zlo zhi yz
         out["_tilt"] = np.array([rows[0][2], rows[1][2], rows[2][2]])
     return out
@@ -152,6 +155,101 @@ def make_products(run_dir: Path) -> list[Path]:
     ds.to_netcdf(tmp, engine="h5netcdf")
     tmp.replace(out)
     return [out]
+
+
+#: coarse-graining widths of the figure-19 scan, in units of d^l (log-spaced from 0.02 d^l to 1.2 d^l)
+C_SCAN = np.geomspace(0.02, 1.2, 40)
+C_FINE = 0.2  # d^s, the layer-resolving width (Appendix B)
+
+
+def _averaged_at(run_dir: Path, z: np.ndarray, c: float) -> coarse.Profile1D:
+    """Phi^s, Phi^l on grid ``z`` (above the base top), averaged over a run's steady samples."""
+    scene, _, _ = run_info(run_dir)
+    R, z_base = scene.particles.R, base_top(run_dir)
+    Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
+    profs = []
+    for f in sorted((run_dir / "dumps").glob("sample_*.txt")):
+        d = read_dump(f)
+        profs.append(coarse.profile_1d(d["z"] - z_base, d["diameter"], (d["type"] == 2).astype(float), Lx, Ly, z, c))
+    return coarse.time_average(profs)
+
+
+def cgscan(run_dirs: list[Path]) -> xr.Dataset:
+    """Figure 19 (Appendix B): for each run of a series, phi^s at mid-depth (z = h/2; the paper takes z = 50 d^s
+    in flows about twice as deep as the mini tier's) against the coarse-graining width c, and the fine
+    (c = 0.2 d^s) steady profile that resolves the layers."""
+    infos = [run_info(d) for d in run_dirs]
+    order = np.argsort([i[0].particles.phibar for i in infos])
+    R, theta = infos[0][0].particles.R, infos[0][0].flow.theta
+    c = C_SCAN * R
+    broad = [chute_profile(run_dirs[j]) for j in order]
+    nz = max(len(p.z) for p in broad)
+    z = np.arange(nz) * DZ
+    scan = np.full((len(order), len(c)), np.nan)
+    fine = np.full((len(order), nz), np.nan)
+    z_probe = np.array([float(p["h"]) / 2 for p in broad])
+    for k, j in enumerate(order):
+        zp = z_probe[k] + np.array([-DZ, 0.0, DZ])
+        scan[k] = [_averaged_at(run_dirs[j], zp, ck).phi_s[1] for ck in c]
+        zk = broad[k].z.values
+        f = _averaged_at(run_dirs[j], zk, C_FINE).phi_s
+        fine[k, : len(zk)] = np.where(zk <= float(broad[k]["h"]), f, np.nan)
+    base = series(run_dirs)
+    attrs = {a: base.attrs[a] for a in ("source", "tier", "scene", "lammps_version", "deck_hash", "seeds", "ranks",
+                                        "threads", "bidiseg_version", "note")}
+    return xr.Dataset(
+        {"phi_s": (("phibar", "c"), scan), "z_probe": ("phibar", z_probe), "phi_s_fine": (("phibar", "z"), fine)},
+        coords={"phibar": base.phibar.values, "c": c, "z": z},
+        attrs=attrs | {"R": R, "theta": theta, "c_fine": C_FINE,
+                       "title": f"phi_s against coarse-graining width, R = {R:g}, theta = {theta:g} deg"},
+    )
+
+
+#: transient frames kept from a space-time run (figure 5: before layering, t = 120; then every 100)
+SNAPSHOT_EVERY = 100.0
+
+
+def _frames(run_dir: Path, scene: Scene) -> list[Path]:
+    """The last steady sample; for a run with space-time dumps also its frames at t = 120 and every 100."""
+    frames = sorted((run_dir / "dumps").glob("sample_*.txt"))[-1:]
+    st = sorted((run_dir / "dumps").glob("spacetime_*.txt"))
+    if st:
+        every = scene.outputs.spacetime_every
+        t = (np.arange(len(st)) + 1) * every
+        on_grid = np.abs(t / SNAPSHOT_EVERY - np.round(t / SNAPSHOT_EVERY)) < 1e-9
+        keep = {int(np.argmin(abs(t - 120.0)))} | set(np.flatnonzero(on_grid).tolist())
+        frames = [st[k] for k in sorted(keep)] + frames
+    return frames
+
+
+def snapshots(run_dir: Path) -> xr.Dataset:
+    """Particle positions of a chute run for renders (figures 3, 5, 12, 18): the last steady sample and, for a
+    run with space-time output, transient frames; z is measured from the top of the frozen base."""
+    run_dir = Path(run_dir)
+    scene, _, prov = run_info(run_dir)
+    if scene.flow.kind != "inclined_plane":
+        raise ValueError(f"{run_dir}: snapshots are made from chute runs")
+    z_base = base_top(run_dir)
+    dumps = [read_dump(f) for f in _frames(run_dir, scene)]
+    n = len(dumps[0]["x"])
+    if any(len(d["x"]) != n for d in dumps):
+        raise RuntimeError(f"{run_dir}: the number of flowing grains changed between frames")
+    t = np.array([d["_step"] * scene.contact.dt - scene.flow.settle_time for d in dumps])
+
+    def stack(key: str, shift: float = 0.0) -> np.ndarray:
+        return np.array([d[key] - shift for d in dumps], dtype=np.float32)
+
+    R = scene.particles.R
+    return xr.Dataset(
+        {"x": (("frame", "particle"), stack("x")), "y": (("frame", "particle"), stack("y")),
+         "z": (("frame", "particle"), stack("z", z_base)), "d": (("frame", "particle"), stack("diameter")),
+         "species": (("frame", "particle"), np.array([d["type"] == 2 for d in dumps], dtype=np.int8))},
+        coords={"t": ("frame", t)},
+        attrs=_provenance(scene, prov["launches"][-1]) | {
+            "R": R, "Lx": scene.flow.Lx * R, "Ly": scene.flow.Ly * R, "theta": scene.flow.theta,
+            "phibar": scene.particles.phibar, "base_top": z_base,
+            "title": f"particle snapshots, R = {R:g}, phibar = {scene.particles.phibar:g}, theta = {scene.flow.theta:g} deg"},
+    )
 
 
 def _box_from_dump(d: dict) -> dict:

@@ -1,0 +1,55 @@
+"""Which species forms the free surface (§2.3, figures 2-4), read off a steady phi^s(z) column.
+
+The paper's definition: a large-particle surface when phi^s moves towards 0 as z -> h, a small-particle surface
+when it moves towards 1.  On a noisy regenerated column (a time average of 10 snapshots) "moves towards" is
+read with a margin: the top value lies more than ``margin`` below (above) the base value, or is already pure
+(within ``pure`` of 0 or 1).  Anything else is ``"neither"`` (the well-mixed, suppressed state near phi_n).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = ["column", "largest_rise", "snapshot_column", "surface_phase"]
+
+
+def column(phi_s: ArrayLike) -> np.ndarray:
+    """The finite part of a profile (from the base offset up to the free surface), base first."""
+    p = np.asarray(phi_s, dtype=float)
+    if p.ndim != 1:
+        raise ValueError("a phi_s column must be 1-D")
+    p = p[np.isfinite(p)]
+    if len(p) < 2:
+        raise ValueError("a phi_s column needs at least two finite values")
+    return p
+
+
+def largest_rise(phi_s: ArrayLike) -> float:
+    """The largest increase of phi^s going up, max_j (p_j - min_{i <= j} p_i); 0 for a non-increasing column."""
+    p = column(phi_s)
+    return float(np.max(p - np.minimum.accumulate(p)))
+
+
+def surface_phase(phi_s: ArrayLike, margin: float = 0.1, pure: float = 0.02) -> str:
+    """``"large"``, ``"small"`` or ``"neither"``: the species at the free surface of a steady column (§2.3)."""
+    p = column(phi_s)
+    base, top = p[0], p[-1]
+    if top <= pure or top < base - margin:
+        return "large"
+    if top >= 1 - pure or top > base + margin:
+        return "small"
+    return "neither"
+
+
+def snapshot_column(snap, frame: int = -1, dz: float = 0.1) -> np.ndarray:
+    """phi^s(z) of one frame of a ``snapshots`` dataset, coarse-grained as the steady profiles (Appendix B:
+    c = 0.8 d^l, from 1.5 d^l above the base up to where Phi falls below 0.1)."""
+    from . import coarse
+
+    s = snap.isel(frame=frame)
+    R = float(snap.attrs["R"])
+    z = np.arange(0.0, float(s.z.max()) + 3 * R, dz)
+    p = coarse.profile_1d(s.z.values, s.d.values, s.species.values, snap.attrs["Lx"], snap.attrs["Ly"], z, 0.8 * R)
+    h = coarse.free_surface(z, p.Phi, 0.1)
+    return p.phi_s[(z >= 1.5 * R) & (z <= h)]
