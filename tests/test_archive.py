@@ -2,6 +2,7 @@
 refitting each series reproduces the parameters stored with it (data/<tier>/fits.json)."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -30,7 +31,7 @@ def test_refit_reproduces_the_stored_parameters(fits_file, file, kind):
     R = int(ds.attrs["R"])
     stored = entry["fits"][kind]
     if "failed" in stored:  # stored as not identifiable from these profiles: the refit must fail the same way
-        with pytest.raises(RuntimeError, match="least squares failed"):
+        with pytest.raises(RuntimeError, match=re.escape(stored["failed"].split(" (")[0])):
             fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))
         return
     fit = fitting.fit_profiles(ds, flux=kind, x0=paper.TABLE1.get((R, kind)))

@@ -88,3 +88,20 @@ def test_bad_inputs():
         fitting.fit_profiles(ds.assign(h=("phibar", np.full(9, -1.0))), flux="cubic")
     with pytest.raises(ValueError, match="same length"):
         fitting.extract_flux(np.arange(3.0), np.arange(4.0), 10.0)
+
+
+def test_covariance_equals_the_normal_equations_and_refuses_a_flat_direction():
+    """The scaled-SVD covariance equals s^2 (J^T J)^-1 for a well-posed J; a rank-deficient J (two parameters
+    entering only through their product, the quintic's B1-B3-B4 ridge in miniature) raises instead of
+    returning the pseudo-inverse's falsely small errors."""
+    from bidiseg.fitting import _covariance
+
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(40, 3))
+    x = np.array([0.1, 2.0, -30.0])
+    np.testing.assert_allclose(_covariance(J, x, 0.5, ["a", "b", "c"]), 0.5 * np.linalg.inv(J.T @ J), rtol=1e-10)
+    a, b = 2.0, 3.0
+    g = rng.normal(size=40)
+    J_flat = np.column_stack([b * g, a * g, rng.normal(size=40)])  # d/da, d/db of (a b) g, plus a third
+    with pytest.raises(RuntimeError, match="not identifiable"):
+        _covariance(J_flat, np.array([a, b, 1.0]), 0.5, ["a", "b", "c"])

@@ -160,9 +160,7 @@ def fit_profiles(
     r = lsq.fun
     n, p = len(r), len(x)
     rss = float(r @ r)
-    J = lsq.jac
-    s2 = rss / max(n - p, 1)
-    cov = s2 * np.linalg.pinv(J.T @ J)
+    cov = _covariance(lsq.jac, x, rss / max(n - p, 1), names)
     res = FitResult(
         flux_kind=flux,
         params=dict(zip(names, map(float, x))),
@@ -179,6 +177,24 @@ def fit_profiles(
     if bootstrap:
         res.bootstrap = _bootstrap(flux, x, pts, data, r, D0, bootstrap, seed)
     return res
+
+
+#: smallest singular value of the parameter-scaled Jacobian, relative to the largest, below which a fit's
+#: parameters are declared not identifiable (a ridge in the cost: e.g. the quintic with B1 -> 0, B3, B4 -> inf)
+IDENTIFIABLE_RCOND = 1e-7
+
+
+def _covariance(J: NDArray, x: NDArray, s2: float, names: list[str]) -> NDArray:
+    """Linearised covariance s^2 (J^T J)^-1, computed in parameter-scaled form; raises when J is (numerically)
+    rank-deficient -- a pseudo-inverse would silently drop the unidentified direction and report tiny errors."""
+    scale = np.where(x != 0, np.abs(x), 1.0)
+    U, sv, Vt = np.linalg.svd(J * scale, full_matrices=False)
+    if sv[-1] <= IDENTIFIABLE_RCOND * sv[0]:
+        worst = dict(zip(names, np.round(Vt[-1], 3)))
+        raise RuntimeError(f"fit_profiles: parameters not identifiable from these profiles (scaled Jacobian "
+                           f"condition {sv[0] / sv[-1]:.1e}; the flat direction is {worst})")
+    cov_scaled = s2 * (Vt.T / sv**2) @ Vt
+    return cov_scaled * np.outer(scale, scale)
 
 
 def _bootstrap(kind, x, pts, data, resid, D0, B, seed) -> dict[str, tuple[float, float]]:
