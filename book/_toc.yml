@@ -5,6 +5,7 @@ parts:
     chapters:
       - file: fig02
       - file: fig03
+      - file: fig04
       - file: fig14
       - file: fig15
       - file: fig16

@@ -68,7 +68,7 @@ FIGURES: dict[str, list[Need]] = {
     "fig12": [Need.of("snapshots", R=6, theta=25, phibar=0.5), Need.of("cgscan", R=6, theta=25)],
     "fig19": [Need.of("cgscan", R=3, theta=25), Need.of("cgscan", R=6, theta=25)],
     "fig13": [],
-    "fig18": [],
+    "fig18": [Need.of("snapshots", R=R, theta=25, phibar=pb) for R in (3, 6) for pb in paper.PHIBARS],
 }
 
 #: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
