@@ -111,6 +111,15 @@ def test_smoke_shear_box_loses_no_atoms_through_flips_under_two_mpi_ranks(tmp_pa
     assert abs(slope - sc.flow.gammadot) < 0.15 * sc.flow.gammadot, slope
     st = data.validate(data.annotate(products.spacetime(d), "spacetime"), "spacetime")
     assert st.phi_s.shape[0] == sc.outputs.n_samples and st.attrs["tier"] == "smoke"
+    # phi_s(y, z) (B3, B4) and the particle snapshot of the same box, in their schemas
+    f2 = data.validate(data.annotate(products.field2d(d, strain_window=1.0), "field2d"), "field2d")
+    assert f2.phi_s.shape == (len(f2.y), len(f2.z)) and np.nanmin(f2.phi_s) >= 0 and np.nanmax(f2.phi_s) <= 1
+    snap = data.validate(data.annotate(products.snapshots(d), "snapshots"), "snapshots")
+    assert snap.sizes["particle"] == st_json_atoms(d) and snap.z.min() >= -1.0 and snap.attrs["Lx"] > 0
+
+
+def st_json_atoms(d):
+    return json.loads((d / "state.json").read_text())["n_atoms"]
 
 
 def test_launch_line_runs_on_a_cluster_style_mpiexec():

@@ -60,6 +60,7 @@ FIGURES: dict[str, list[Need]] = {
     "fig16": [_profiles(3, 25), _profiles(6, 25)],
     "fig17": [_profiles(3, 23), _profiles(3, 27), _profiles(6, 23), _profiles(6, 27)],
     "fig07": [Need.of("spacetime", R=6, Phi=0.63)],
+    "fig08": [Need.of("field2d", R=6, Phi=0.63), Need.of("snapshots", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63)],
     "fig09": [Need.of("rdf", R=6, Phi=0.63)],
     "fig10": [Need.of("rdf", R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI],
     "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R, pb, th in paper.TABLE2 if pb == 0.7 and th == 25],
@@ -87,7 +88,7 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
         if name not in cat:
             raise KeyError(f"no catalogue run {name} for {need.label()}")
         return [cat[name]]
-    if need.dataset in ("spacetime", "rdf", "field2d"):
+    if need.dataset in ("spacetime", "rdf", "field2d", "snapshots"):
         return [cat[f"shear_R6_Phi{s['Phi']:g}"]]
     raise KeyError(f"no producer for {need.label()}")
 
@@ -176,6 +177,8 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
         ds = products.spacetime(run_dirs[0], c=0.2 if c is None else c)
     elif need.dataset == "rdf":
         ds = products.rdf_dataset(run_dirs[0])
+    elif need.dataset == "field2d":
+        ds = products.field2d(run_dirs[0], c=0.2 if c is None else c)
     else:
         raise KeyError(f"no analysis for {need.dataset}")
     rel = f"{tier}/{need.dataset}_{tag}.nc"
@@ -223,7 +226,7 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
 
     root = Path(root or data.archive_root())
     log = []
-    needs = {n for f in FIGURES.values() for n in f if n.dataset in SERIES or "theta" in n.sel}
+    needs = {n for f in FIGURES.values() for n in f}
     for need in sorted(needs, key=lambda n: (n.dataset, n.selectors)):
         try:
             scenes = scenes_for(need, tier)

@@ -227,28 +227,29 @@ def snapshots(run_dir: Path) -> xr.Dataset:
     run with space-time output, transient frames; z is measured from the top of the frozen base."""
     run_dir = Path(run_dir)
     scene, _, prov = run_info(run_dir)
-    if scene.flow.kind != "inclined_plane":
-        raise ValueError(f"{run_dir}: snapshots are made from chute runs")
-    z_base = base_top(run_dir)
+    chute = scene.flow.kind == "inclined_plane"
     dumps = [read_dump(f) for f in _frames(run_dir, scene)]
+    z_base = base_top(run_dir) if chute else float(dumps[-1]["_box"][2, 0])
     n = len(dumps[0]["x"])
     if any(len(d["x"]) != n for d in dumps):
         raise RuntimeError(f"{run_dir}: the number of flowing grains changed between frames")
-    t = np.array([d["_step"] * scene.contact.dt - scene.flow.settle_time for d in dumps])
+    t0 = scene.flow.settle_time if chute else 0.0
+    t = np.array([d["_step"] * scene.contact.dt - t0 for d in dumps])
 
     def stack(key: str, shift: float = 0.0) -> np.ndarray:
         return np.array([d[key] - shift for d in dumps], dtype=np.float32)
 
     R = scene.particles.R
+    Lx, Ly = (scene.flow.Lx * R, scene.flow.Ly * R) if chute else (_box_from_dump(dumps[-1])["Lx"],
+                                                                   _box_from_dump(dumps[-1])["Ly"])
     return xr.Dataset(
         {"x": (("frame", "particle"), stack("x")), "y": (("frame", "particle"), stack("y")),
          "z": (("frame", "particle"), stack("z", z_base)), "d": (("frame", "particle"), stack("diameter")),
          "species": (("frame", "particle"), np.array([d["type"] == 2 for d in dumps], dtype=np.int8))},
         coords={"t": ("frame", t)},
         attrs=_provenance(scene, prov["launches"][-1]) | {
-            "R": R, "Lx": scene.flow.Lx * R, "Ly": scene.flow.Ly * R, "theta": scene.flow.theta,
-            "phibar": scene.particles.phibar, "base_top": z_base,
-            "title": f"particle snapshots, R = {R:g}, phibar = {scene.particles.phibar:g}, theta = {scene.flow.theta:g} deg"},
+            "R": R, "Lx": Lx, "Ly": Ly, "phibar": scene.particles.phibar, "z_origin": z_base,
+            "title": f"particle snapshots of {scene.name}"} | ({"theta": scene.flow.theta} if chute else {}),
     )
 
 
@@ -298,6 +299,49 @@ def spacetime(run_dir: Path, c: float = 0.2) -> xr.Dataset:
     )
 
 
+#: figure 9: the paper's unlayered state is at strain 22 and its g(r) averages 29 snapshots over 14 / gammadot
+RDF_WINDOW, RDF_EARLY_END = 14.0, 22.0
+
+
+def default_rdf_windows(strain: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """An early window ending at strain 22 (unlayered in the paper) and the run's last 14 strain units."""
+    end = float(strain[-1])
+    early = (max(float(strain[0]), RDF_EARLY_END - RDF_WINDOW), min(RDF_EARLY_END, end))
+    late = (max(float(strain[0]), end - RDF_WINDOW), end)
+    return (early, late) if late[0] > early[1] else (late,)
+
+
+def field2d(run_dir: Path, c: float = 0.2, strain_window: float = 25.0) -> xr.Dataset:
+    """phi_s(y, z) of a Lees–Edwards run (B3, B4), averaged over the snapshots of its last ``strain_window``
+    (figure 8b: c = 0.2 d^s; the paper averages 50 frames over 25 / gammadot)."""
+    scene, _, prov = run_info(run_dir)
+    if scene.flow.kind != "simple_shear":
+        raise ValueError(f"{run_dir}: field2d is made from Lees–Edwards runs")
+    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    every = scene.outputs.sample_every * scene.flow.gammadot
+    keep = files[-max(1, int(round(strain_window / every))):]
+    box = _box_from_dump(read_dump(keep[0]))
+    y = np.arange(0.0, box["Ly"], DZ)
+    z = np.arange(0.0, box["Lz"], DZ)
+    Ps, Pl = np.zeros((len(y), len(z))), np.zeros((len(y), len(z)))
+    for f in keep:
+        d = read_dump(f)
+        b = _box_from_dump(d)
+        yi = np.mod(d["y"] - b["ylo"], b["Ly"])
+        a, bb = coarse.field_2d(yi, d["z"] - b["zlo"], d["diameter"], (d["type"] == 2).astype(float), b["Lx"], b["Ly"],
+                                y, z, c)
+        Ps += a
+        Pl += bb
+    tot = Ps + Pl
+    phi = np.full_like(tot, np.nan)
+    np.divide(Ps, tot, out=phi, where=tot > 0)
+    return xr.Dataset(
+        {"phi_s": (("y", "z"), phi)}, coords={"y": y, "z": z},
+        attrs=_provenance(scene, prov["launches"][-1]) | {"R": scene.particles.R, "c": c, "n_snapshots": len(keep),
+                                                         "strain_window": strain_window},
+    )
+
+
 def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, float], ...] | None = None) -> xr.Dataset:
     """Large-pair g(r) (3.1) of a shear run, time-averaged over its snapshots (the paper: 29 over 14/gammadot),
     one ``state`` per strain window."""
@@ -309,7 +353,7 @@ def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, flo
         raise RuntimeError(f"{run_dir}: no snapshots")
     every = scene.outputs.sample_every
     strain = (np.arange(len(files)) + 1) * every * scene.flow.gammadot
-    windows = windows or ((float(strain[0]), float(strain[-1])),)
+    windows = windows or default_rdf_windows(strain)
     R = scene.particles.R
     g, labels = [], []
     for lo, hi in windows:
