@@ -6,6 +6,8 @@ parts:
       - file: fig02
       - file: fig03
       - file: fig04
+      - file: fig05
+      - file: fig06
       - file: fig14
       - file: fig15
       - file: fig16

@@ -121,3 +121,31 @@ KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
 def deviations(tier: str, R: float, theta: float) -> dict[float, str]:
     """Known deviations of one series at one tier: phibar -> reason."""
     return {pb: why for (r, th, pb), why in KNOWN_DEVIATIONS.get(tier, {}).items() if r == R and th == theta}
+
+
+#: Claims of one page that a run contradicts at a tier, without making the run unusable elsewhere (unlike
+#: KNOWN_DEVIATIONS): (claim, R, theta, phibar) -> the measured reason.  A page asserts that its claim fails
+#: exactly when it is registered here, so a cure (a better tier) fails the build until the entry is removed.
+CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float], str]] = {
+    "mini": {
+        ("no layers before t = 120", 6, 25, 0.4): (
+            "layers form early at this tier: the c = 0.2 d^s profile averaged over 50 time units already has 3 layers "
+            "by t = 50 and 4 at t = 130, and 0-4 thereafter (the paper: none at t = 120, the layered structure "
+            "recovered by t = 600).  The mini box is 3 x 2 d^l, so a layer holds about six large grains, and the "
+            "flow is a third of the paper's depth."
+        ),
+        ("the flow near the base slows as layering develops", 6, 25, 0.4): (
+            "the whole mini flow is still accelerating between t = 120 and its end (t = 800, no plateau detected): "
+            "the speed 1.5-3 d^l above the base rises from 3.8 to 10.2 while the surface goes from 10.0 to 23.1, "
+            "so the base's slowing cannot be separated from the flow's spin-up at this tier."
+        ),
+    },
+}
+
+
+def claim_deviation(tier: str, claim: str, R: float, theta: float, phibar: float) -> str | None:
+    """The registered reason why a run contradicts one page's claim at a tier, or None."""
+    for (c, r, th, pb), why in CLAIM_DEVIATIONS.get(tier, {}).items():
+        if c == claim and r == R and th == theta and abs(pb - phibar) < 1e-9:
+            return why
+    return None
