@@ -30,11 +30,11 @@ TIERS: dict[str, dict] = {
 
 #: Lees–Edwards boxes per tier (in d^l) and the simulated strain.  The paper (§3.2) uses 48 x 10 x 12 d^l and finds
 #: every run layered by strain 60, shorter boxes layering sooner; mini is a 8 x 4 x 6 d^l box (25k grains) to
-#: strain 60, sampled every 0.5 throughout (g(r) early and late, phi_s(t, z))
+#: strain 40 (measured 3.3 M atom-steps/s with a second run on the other core: ~1.7 h), sampled every 0.5 throughout
 SHEAR_TIERS: dict[str, dict] = {
     "smoke": {"box": (4, 3, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
-    "mini": {"box": (8, 4, 6), "t_c": 0.0025, "strain": 60.0, "samples": (120, 0.5)},
-    "midi": {"box": (8, 4, 6), "t_c": 0.00125, "strain": 60.0, "samples": (120, 0.5)},
+    "mini": {"box": (8, 4, 6), "t_c": 0.0025, "strain": 40.0, "samples": (80, 0.5)},
+    "midi": {"box": (8, 4, 6), "t_c": 0.00125, "strain": 40.0, "samples": (80, 0.5)},
     "laptop": {"box": (24, 6, 8), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
     "paper": {"box": (48, 10, 12), "t_c": 0.00125, "strain": 140.0, "samples": (29, 0.5)},
 }
