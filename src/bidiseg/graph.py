@@ -28,7 +28,9 @@ from .dem import catalogue, products
 from .dem.scene import Scene
 
 #: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow)
-THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 1.5e7}
+#: (Lees–Edwards: 3.3 M measured for the 25k-grain mini box with a chute run on the other core; chute runs lose
+#: about half under such contention, so ~6.5 M alone)
+THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 6.5e6}
 
 
 @dataclass(frozen=True)
