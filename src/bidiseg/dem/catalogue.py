@@ -108,6 +108,11 @@ KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
             "0.75 just above the base to 0.83 at mid-depth before falling to the large-particle surface -- large "
             "grains that started low have not all risen yet.  Its surface is large-particle, as the paper's."
         ),
+        (3, 25, 0.8): (
+            "not a steady state: no plateau by t_max = 800, the large grains' centre of mass still rising (12.9 d^s "
+            "at t = 210, 19.6 at t = 810); phi_s goes 0.79 at the base, 0.88 at mid-depth, 0.70 at the surface, "
+            "so the surface is only weakly large-enriched (0.09 below the base: 'neither' by bidiseg.phase)."
+        ),
         (3, 25, 0.9): (
             "small-on-top instead of large-on-top: the large grains start at the base and the flux near phi = 1 is "
             "tiny (f3(0.9) = 0.0045 with Table 1), so after 800 time units they have not risen; the steady-state "
