@@ -8,6 +8,11 @@ parts:
       - file: fig04
       - file: fig05
       - file: fig06
+  - caption: Layering (DEM, regenerated)
+    chapters:
+      - file: fig07
+      - file: fig08
+      - file: fig09
       - file: fig14
       - file: fig15
       - file: fig16

@@ -144,6 +144,18 @@ CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float], str]] = {
             "the speed 1.5-3 d^l above the base rises from 3.8 to 10.2 while the surface goes from 10.0 to 23.1, "
             "so the base's slowing cannot be separated from the flow's spin-up at this tier."
         ),
+        ("layered g(r) < 0.1 for r < 6.7 d^s", 6, 0.0, 0.63): (
+            "the mini Lees-Edwards box (8 x 4 x 6 d^l) stops at strain 40 (the paper's layered state is at 132): "
+            "its first peak has moved to 6.9 d^s = d^l + d^s and the contact value of g (d^l - 0.1 < r < d^l + 0.3) "
+            "has fallen from 0.96 (strain 8-22) to 0.40 (26-40), but a few large pairs still touch (max g = 4.3 "
+            "below 6.7 d^s): the large grains are still being separated."
+        ),
+        ("large grains of a layer form chains along the flow", 6, 0.0, 0.63): (
+            "at strain 40 in the mini box the in-layer neighbour directions of the large grains are not yet aligned "
+            "with x: 0.29-0.43 of the neighbour pairs lie within 30 degrees of the flow across the five layers "
+            "(0.37 in the lowest; isotropic: 0.33).  The box holds 17-20 large grains per layer in 48 x 24 d^s; the "
+            "paper's chains span 48-200 d^l boxes after strain 60-132."
+        ),
     },
 }
 
