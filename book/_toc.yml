@@ -29,4 +29,5 @@ parts:
   - caption: Numerics
     chapters:
       - file: accuracy
+      - file: dem_accuracy
       - file: hard_cases
