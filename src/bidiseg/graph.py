@@ -28,8 +28,8 @@ from .dem import catalogue, products
 from .dem.scene import Scene
 
 #: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow)
-#: (Lees–Edwards: 3.3 M measured for the 25k-grain mini box with a chute run on the other core; chute runs lose
-#: about half under such contention, so ~6.5 M alone)
+#: (Lees–Edwards: 5.5 M over the whole 25k-grain mini run with other runs on the second core, 3.3 M while three
+#: jobs shared the two cores; ~6.5 M alone)
 THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 6.5e6}
 
 

@@ -30,7 +30,7 @@ TIERS: dict[str, dict] = {
 
 #: Lees–Edwards boxes per tier (in d^l) and the simulated strain.  The paper (§3.2) uses 48 x 10 x 12 d^l and finds
 #: every run layered by strain 60, shorter boxes layering sooner; mini is a 8 x 4 x 6 d^l box (25k grains) to
-#: strain 40 (measured 3.3 M atom-steps/s with a second run on the other core: ~1.7 h), sampled every 0.5 throughout
+#: strain 40 (measured: 67 min, 5.5 M atom-steps/s with other runs on the second core), sampled every 0.5 throughout
 SHEAR_TIERS: dict[str, dict] = {
     "smoke": {"box": (4, 3, 3), "t_c": 0.005, "strain": 3.0, "samples": (3, 1.0)},
     "mini": {"box": (8, 4, 6), "t_c": 0.0025, "strain": 40.0, "samples": (80, 0.5)},
