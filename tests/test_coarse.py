@@ -91,3 +91,14 @@ def test_bad_input(kw, msg):
             "z": np.linspace(0, 5, 11), "c": 0.5} | kw
     with pytest.raises(ValueError, match=msg):
         coarse.profile_1d(**args)
+
+
+def test_plateau_deviation():
+    from bidiseg.coarse import plateau_deviation
+
+    c = np.geomspace(0.1, 10, 41)
+    flat_then_ramp = np.where(c < 2, 0.4, 0.4 + 0.1 * np.log(c / 2))
+    dev = plateau_deviation(c, [flat_then_ramp, 0.5 + 0 * c], c_star=1.0)
+    assert dev[1] == 0.0 and dev[0] == 0.0  # inside [1/1.5, 1.5] both are flat
+    w = c[(c >= 4.0 / 1.5) & (c <= 4.0 * 1.5)]  # on the ramp phi = 0.4 + 0.1 ln(c / 2): exact in log c
+    assert plateau_deviation(c, flat_then_ramp, c_star=4.0)[0] == pytest.approx(np.max(0.1 * np.abs(np.log(w / 4.0))), rel=1e-12)

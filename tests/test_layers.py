@@ -79,3 +79,14 @@ def test_stripes_hold_a_layered_packing_and_not_a_random_one():
     assert abs(frac - (w - d) / w) < 0.005, frac
     with pytest.raises(ValueError):
         stripes(10.0, 0.0)
+
+
+def test_chain_alignment_of_a_chain_and_of_isotropic_neighbours():
+    from bidiseg.layers import chain_alignment
+
+    x = np.arange(0, 48, 6.0)  # two chains along x, 12 apart in y
+    frac, n = chain_alignment(np.r_[x, x], np.r_[np.zeros(8), np.full(8, 12.0)], 48.0, 24.0, cutoff=7.8)
+    assert frac == 1.0 and n == 16
+    rng = np.random.default_rng(0)
+    frac, n = chain_alignment(rng.uniform(0, 200, 3000), rng.uniform(0, 200, 3000), 200.0, 200.0, cutoff=6.0)
+    assert abs(frac - 1 / 3) < 0.02 and n > 1000

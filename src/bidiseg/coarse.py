@@ -253,3 +253,14 @@ def time_average(profiles: list[Profile1D]) -> Profile1D:
         np.mean([p.Phi_s for p in profiles], axis=0),
         np.mean([p.Phi_l for p in profiles], axis=0),
     )
+
+
+def plateau_deviation(c: ArrayLike, phi_s_of_c: ArrayLike, c_star: float, factor: float = 1.5) -> NDArray:
+    """Figure 19: max |phi_s(c) - phi_s(c_star)| over c_star / factor <= c <= c_star * factor, per row of
+    ``phi_s_of_c`` (runs x widths; phi_s(c_star) interpolated in log c).  Small on a plateau of insensitivity."""
+    c, rows = np.asarray(c, dtype=float), np.atleast_2d(np.asarray(phi_s_of_c, dtype=float))
+    ref = np.array([np.interp(np.log(c_star), np.log(c), row) for row in rows])
+    window = (c >= c_star / factor) & (c <= c_star * factor)
+    if not window.any():
+        raise ValueError(f"no width within a factor {factor} of c_star = {c_star}")
+    return np.max(np.abs(rows[:, window] - ref[:, None]), axis=1)

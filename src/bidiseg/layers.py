@@ -83,3 +83,19 @@ def wholly_within(z: ArrayLike, d: ArrayLike, edges: ArrayLike) -> NDArray:
     lo, hi = np.sort(edges)[:-1], np.sort(edges)[1:]
     inside = (z[:, None] - d[:, None] / 2 >= lo[None, :]) & (z[:, None] + d[:, None] / 2 <= hi[None, :])
     return inside.any(axis=1)
+
+
+def chain_alignment(x: ArrayLike, y: ArrayLike, Lx: float, Ly: float, cutoff: float, within: float = 30.0) -> tuple[float, int]:
+    """Figure 8(c): of the in-plane neighbour pairs (separation < ``cutoff``, periodic in x and y) of one layer's
+    large grains, the fraction whose separation lies within ``within`` degrees of the flow direction x (1/3 for
+    isotropic neighbours at 30 degrees), and the number of pairs."""
+    xy = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+    d = xy[:, None, :] - xy[None, :, :]
+    d[..., 0] -= Lx * np.round(d[..., 0] / Lx)
+    d[..., 1] -= Ly * np.round(d[..., 1] / Ly)
+    sep = d[np.triu_indices(len(xy), 1)]
+    near = np.hypot(sep[:, 0], sep[:, 1]) < cutoff
+    if not near.any():
+        return float("nan"), 0
+    angle = np.degrees(np.arctan2(np.abs(sep[near, 1]), np.abs(sep[near, 0])))
+    return float(np.mean(angle < within)), int(near.sum())
