@@ -127,7 +127,8 @@ def test_launch_line_runs_on_a_cluster_style_mpiexec():
     assert line[:3] == [engine.mpiexec(), "-n", "4"] and line[-4:] == ["bidiseg.dem.worker", "RUN", "--threads", "1"]
     out = subprocess.run([engine.mpiexec(), "-n", "2", "python", "-c", "print('ok')"], capture_output=True, text=True,
                          env=engine.environment(1), timeout=60)
-    assert out.stdout.split() == ["ok", "ok"]
+    # two ranks write to one pipe: their lines can interleave ("okok\n\n"), so count, don't split
+    assert out.returncode == 0 and out.stdout.count("ok") == 2, out.stdout
 
 
 def test_run_dir_is_content_addressed():
