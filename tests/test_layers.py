@@ -90,3 +90,25 @@ def test_chain_alignment_of_a_chain_and_of_isotropic_neighbours():
     rng = np.random.default_rng(0)
     frac, n = chain_alignment(rng.uniform(0, 200, 3000), rng.uniform(0, 200, 3000), 200.0, 200.0, cutoff=6.0)
     assert abs(frac - 1 / 3) < 0.02 and n > 1000
+
+
+def test_count_over_time_sees_layers_form():
+    # phi_s = 0.5 + 0.4 cos(2 pi z / 7) on 0..42 has six interior minima 7 apart (d^l <= 7 <= 1.5 d^l at R = 6);
+    # a flat profile has none; a frame of NaN (no material) cannot be classified (-1)
+    z = np.linspace(0.0, 42.0, 421)
+    flat = np.full_like(z, 0.5)
+    layered = 0.5 + 0.4 * np.cos(2 * np.pi * z / 7.0)  # minima at 3.5, 10.5, ..., 38.5
+    field = np.array([flat] * 4 + [layered] * 6 + [np.full_like(z, np.nan)])
+    counts = layers.count_over_time(z, field, None, d_l=6.0)
+    assert counts.tolist() == [0] * 4 + [6] * 6 + [-1]
+    # a 3-frame window: the frame next to the empty one and the first frame have incomplete windows
+    smoothed = layers.count_over_time(z, field, np.full_like(z, 0.5), d_l=6.0, window=3)
+    assert smoothed[0] == -1 and smoothed[-2] == -1 and smoothed[-1] == -1
+    assert smoothed[1] == 0 and smoothed[5:9].tolist() == [6] * 4
+
+
+def test_count_over_time_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="shape"):
+        layers.count_over_time(np.arange(5.0), np.zeros((3, 4)), None, d_l=6.0)
+    with pytest.raises(ValueError, match="window"):
+        layers.count_over_time(np.arange(5.0), np.zeros((3, 5)), None, d_l=6.0, window=4)

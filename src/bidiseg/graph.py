@@ -308,6 +308,18 @@ def require_one(need: Need, tier: str, root: Path | None = None):
                           f"`bidiseg build {fig} --tier {tier}`") from err
 
 
+def available(fig: str, tier: str, root: Path | None = None) -> tuple[list[tuple[Need, object]], list[Need]]:
+    """The datasets of a page that are in the archive, with their needs, and the needs that are not: for a page
+    that shows what has been regenerated and names what has not (``bidiseg plan FIG`` costs the rest)."""
+    found, absent = [], []
+    for need in FIGURES[fig]:
+        try:
+            found.append((need, require_one(need, tier, root)))
+        except LookupError:
+            absent.append(need)
+    return found, absent
+
+
 def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
     """The datasets a book page needs, read through the graph.  A need with nothing in the archive fails fast,
     naming the product and the ``bidiseg build`` line that makes it (a partial series is returned, and says

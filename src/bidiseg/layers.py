@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import find_peaks
 
-__all__ = ["Layers", "classify", "layering_range"]
+__all__ = ["Layers", "classify", "count_over_time", "layering_range"]
 
 
 @dataclass
@@ -61,6 +61,32 @@ def layering_range(results: list[Layers]) -> tuple[float, float]:
     if len(vals) == 0:
         raise ValueError("no layers in any run")
     return float(vals.min()), float(vals.max())
+
+
+def count_over_time(
+    z: ArrayLike, phi_s_tz: ArrayLike, phi_s_broad: ArrayLike | None, d_l: float, window: int = 1
+) -> NDArray:
+    """Number of §3.1 layers in each frame of a space-time field phi_s(t, z) (figures 5, 7, 10).
+
+    Each frame is first averaged over a centred window of ``window`` frames (a single frame's layers flicker);
+    a height where any frame of the window is NaN stays NaN, and a frame whose window is incomplete or empty
+    counts -1.  ``phi_s_broad`` gives each layer's concentration; ``None`` takes each frame's mean (a box of
+    uniform composition, as the Lees-Edwards runs)."""
+    z = np.asarray(z, dtype=float)
+    field = np.asarray(phi_s_tz, dtype=float)
+    if field.ndim != 2 or field.shape[1] != z.shape[0]:
+        raise ValueError(f"phi_s_tz must have shape (n_t, {z.shape[0]}), got {field.shape}")
+    if not (isinstance(window, int) and 1 <= window <= field.shape[0]):
+        raise ValueError(f"window must be an integer between 1 and the number of frames, got {window!r}")
+    counts = np.full(field.shape[0], -1, dtype=int)
+    half = window // 2
+    for i in range(half, field.shape[0] - (window - 1 - half)):
+        row = field[i - half: i - half + window].mean(axis=0)  # NaN where any frame of the window is NaN
+        if not np.isfinite(row).any():
+            continue
+        broad = np.full_like(row, np.nanmean(row)) if phi_s_broad is None else phi_s_broad
+        counts[i] = len(classify(z, row, broad, d_l=d_l).z)
+    return counts
 
 
 # --- the stripe method of figure 12(c) -----------------------------------------------------------------------
