@@ -13,19 +13,21 @@ parts:
       - file: fig07
       - file: fig08
       - file: fig09
-      - file: fig14
-      - file: fig15
-      - file: fig16
-      - file: fig19
   - caption: Layering experiments
     chapters:
       - file: fig11
       - file: fig12
-  - caption: The continuum model
+  - caption: The continuum model against DEM
     chapters:
       - file: fig13
+      - file: fig14
+      - file: fig15
+      - file: fig16
       - file: fig18
       - file: table1
+  - caption: Coarse-graining
+    chapters:
+      - file: fig19
   - caption: Numerics
     chapters:
       - file: accuracy

@@ -89,3 +89,15 @@ def test_a_page_missing_its_product_fails_fast_naming_the_build_line(tmp_path):
     (tmp_path / "registry.txt").write_text("")
     with pytest.raises(LookupError, match=r"bidiseg build fig14 --tier smoke"):
         graph.require("fig14", "smoke", root=tmp_path)
+
+
+def test_available_splits_a_page_into_present_and_absent_datasets(tmp_path):
+    # fig17 reads four (R, theta) series; store one of them and the page sees exactly that one
+    (tmp_path / "registry.txt").write_text("")
+    found, absent = graph.available("fig17", "smoke", root=tmp_path)
+    assert found == [] and absent == graph.FIGURES["fig17"]
+    data.save(fake_dataset(3, 27), "profiles", "smoke/profiles_R3_theta27.nc", {"R": 3, "theta": 27, "tier": "smoke"},
+              tmp_path)
+    found, absent = graph.available("fig17", "smoke", root=tmp_path)
+    assert [need.sel for need, _ in found] == [{"R": 3, "theta": 27}]
+    assert float(found[0][1].attrs["theta"]) == 27 and len(absent) == 3

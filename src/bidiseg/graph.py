@@ -64,7 +64,7 @@ FIGURES: dict[str, list[Need]] = {
     "fig07": [Need.of("spacetime", R=6, Phi=0.63)],
     "fig08": [Need.of("field2d", R=6, Phi=0.63), Need.of("snapshots", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63)],
     "fig09": [Need.of("rdf", R=6, Phi=0.63)],
-    "fig10": [Need.of("rdf", R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI],
+    "fig10": [Need.of(d, R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI for d in ("rdf", "spacetime")],
     "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R, pb, th in paper.TABLE2 if pb == 0.7 and th == 25],
     "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4)],
     "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
