@@ -134,3 +134,16 @@ def test_launch_line_runs_on_a_cluster_style_mpiexec():
 def test_run_dir_is_content_addressed():
     a, b = catalogue.chute(3, 0.5, 25, "smoke"), catalogue.chute(3, 0.5, 25, "smoke", seed=2)
     assert run_dir(a, "r") != run_dir(b, "r") and run_dir(a, "r") == run_dir(catalogue.chute(3, 0.5, 25, "smoke"), "r")
+
+
+def test_claim_deviation_matches_run_or_whole_series(monkeypatch):
+    from bidiseg.dem import catalogue
+
+    reg = {"mini": {("run claim", 6, 25, 0.4): "one run", ("series claim", 6, 25, None): "the series"}}
+    monkeypatch.setattr(catalogue, "CLAIM_DEVIATIONS", reg)
+    assert catalogue.claim_deviation("mini", "run claim", 6, 25, 0.4 + 1e-12) == "one run"
+    assert catalogue.claim_deviation("mini", "run claim", 6, 25, 0.5) is None
+    assert catalogue.claim_deviation("mini", "run claim", 6, 25) is None  # a run's deviation is not the series'
+    assert catalogue.claim_deviation("mini", "series claim", 6, 25) == "the series"
+    assert catalogue.claim_deviation("mini", "series claim", 6, 25, 0.4) is None
+    assert catalogue.claim_deviation("laptop", "series claim", 6, 25) is None

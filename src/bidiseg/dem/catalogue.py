@@ -131,7 +131,7 @@ def deviations(tier: str, R: float, theta: float) -> dict[float, str]:
 #: Claims of one page that a run contradicts at a tier, without making the run unusable elsewhere (unlike
 #: KNOWN_DEVIATIONS): (claim, R, theta, phibar) -> the measured reason.  A page asserts that its claim fails
 #: exactly when it is registered here, so a cure (a better tier) fails the build until the entry is removed.
-CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float], str]] = {
+CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float | None], str]] = {
     "mini": {
         ("no layers before t = 120", 6, 25, 0.4): (
             "layers form early at this tier: the c = 0.2 d^s profile averaged over 50 time units already has 3 layers "
@@ -160,9 +160,11 @@ CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float], str]] = {
 }
 
 
-def claim_deviation(tier: str, claim: str, R: float, theta: float, phibar: float) -> str | None:
-    """The registered reason why a run contradicts one page's claim at a tier, or None."""
+def claim_deviation(tier: str, claim: str, R: float, theta: float, phibar: float | None = None) -> str | None:
+    """The registered reason why a run (or, with ``phibar=None``, a whole (R, theta) series) contradicts one
+    page's claim at a tier, or None."""
     for (c, r, th, pb), why in CLAIM_DEVIATIONS.get(tier, {}).items():
-        if c == claim and r == R and th == theta and abs(pb - phibar) < 1e-9:
+        same = (pb is None and phibar is None) or (pb is not None and phibar is not None and abs(pb - phibar) < 1e-9)
+        if c == claim and r == R and th == theta and same:
             return why
     return None
