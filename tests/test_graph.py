@@ -101,3 +101,13 @@ def test_available_splits_a_page_into_present_and_absent_datasets(tmp_path):
     found, absent = graph.available("fig17", "smoke", root=tmp_path)
     assert [need.sel for need, _ in found] == [{"R": 3, "theta": 27}]
     assert float(found[0][1].attrs["theta"]) == 27 and len(absent) == 3
+
+
+def test_plan_total_counts_a_shared_scene_once(tmp_path):
+    # figure 10 reads g(r) and the space-time profiles of the same Lees-Edwards runs
+    items = graph.plan(["fig10"], "smoke", root=tmp_path, runs=tmp_path / "runs")
+    assert len(items) == 8 and all(len(it.scenes_missing) == 1 for it in items)
+    per_scene = {it.scenes_missing[0].name: it.seconds for it in items}
+    assert len(per_scene) == 4
+    assert graph.total_seconds(items) == pytest.approx(sum(per_scene.values()), rel=1e-12)
+    assert graph.total_seconds(items) == pytest.approx(0.5 * sum(it.seconds for it in items), rel=1e-12)  # not doubled

@@ -124,6 +124,7 @@ class Item:
     present: bool
     scenes_missing: list[Scene] = field(default_factory=list)
     seconds: float = 0.0
+    scene_seconds: dict[str, float] = field(default_factory=dict)  # per missing scene (shared between needs)
 
 
 def _registered(key: str, root: Path) -> bool:
@@ -148,8 +149,14 @@ def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path
         present = _registered(key, root)
         missing = [] if present else [sc for sc in scenes_for(need, tier)
                                       if (state(sc, runs) or {}).get("stage") != "done"]
-        items.append(Item(need, key, present, missing, sum(estimate_seconds(sc) for sc in missing)))
+        each = {sc.name: estimate_seconds(sc) for sc in missing}
+        items.append(Item(need, key, present, missing, sum(each.values()), each))
     return items
+
+
+def total_seconds(items: list[Item]) -> float:
+    """Estimated wall time of a plan, each missing scene counted once (several datasets can share a run)."""
+    return sum({name: t for it in items for name, t in it.scene_seconds.items()}.values())
 
 
 def format_plan(items: list[Item], tier: str) -> str:
@@ -161,7 +168,7 @@ def format_plan(items: list[Item], tier: str) -> str:
             lines.append(f"  MISSING  {it.need.label()}  [{tier}, key {it.key}]: {len(it.scenes_missing)} scene(s) "
                          f"to run, ~{it.seconds / 3600:.1f} core-hours")
             lines += [f"             {sc.name}" for sc in it.scenes_missing]
-    total = sum(it.seconds for it in items)
+    total = total_seconds(items)
     lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {THROUGHPUT['inclined_plane'] / 1e6:.0f} M atom-steps/s")
     return "\n".join(lines)
 
