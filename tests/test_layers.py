@@ -112,3 +112,18 @@ def test_count_over_time_rejects_bad_shapes():
         layers.count_over_time(np.arange(5.0), np.zeros((3, 4)), None, d_l=6.0)
     with pytest.raises(ValueError, match="window"):
         layers.count_over_time(np.arange(5.0), np.zeros((3, 5)), None, d_l=6.0, window=4)
+
+
+def test_of_steady_run_trims_to_the_shorter_profile_and_checks_the_grid():
+    import xarray as xr
+
+    fine = layered([10.0, 17.0, 24.0])
+    scan = xr.Dataset({"phi_s_fine": (("phibar", "z"), fine[None, :])}, coords={"phibar": [0.5], "z": Z},
+                      attrs={"R": DL})
+    zb = Z[:800]  # the broad profile stops lower (another free surface estimate): trimmed, not misaligned
+    prof = xr.Dataset({"phi_s": (("phibar", "z"), np.full((1, len(zb)), 0.4))}, coords={"phibar": [0.5], "z": zb})
+    res = layers.of_steady_run(scan, prof, 0.5)
+    assert np.allclose(res.z, [10.0, 17.0, 24.0], atol=0.05) and np.allclose(res.phi_s, 0.4)
+    shifted = prof.assign_coords(z=zb + 0.05)
+    with pytest.raises(ValueError, match="z grid"):
+        layers.of_steady_run(scan, shifted, 0.5)

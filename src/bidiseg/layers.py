@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import find_peaks
 
-__all__ = ["Layers", "classify", "count_over_time", "layering_range"]
+__all__ = ["Layers", "classify", "count_over_time", "layering_range", "of_steady_run"]
 
 
 @dataclass
@@ -53,6 +53,18 @@ def classify(
     zl = cand[is_layer]
     spacing = np.append(np.diff(zl), np.nan) if len(zl) else np.array([])
     return Layers(zl, spacing, np.interp(zl, z[np.isfinite(broad)], broad[np.isfinite(broad)]), cand)
+
+
+def of_steady_run(cgscan, profiles, phibar: float) -> Layers:
+    """§3.1 layers of one steady chute run: the fine (c = 0.2 d^s) profile ``phi_s_fine`` of its ``cgscan``
+    dataset against the broad (c = 0.8 d^l) profile of its ``profiles`` dataset (figures 12, 19).  Both are on
+    the same z grid from the base; the longer is trimmed to the shorter."""
+    if not np.allclose(cgscan.z.values[:2], profiles.z.values[:2]):
+        raise ValueError("the cgscan and profiles datasets must share their z grid")
+    fine = cgscan.phi_s_fine.sel(phibar=phibar).values
+    broad = profiles.phi_s.sel(phibar=phibar).values
+    n = min(len(fine), len(broad))
+    return classify(cgscan.z.values[:n], fine[:n], broad[:n], d_l=float(cgscan.attrs["R"]))
 
 
 def layering_range(results: list[Layers]) -> tuple[float, float]:
