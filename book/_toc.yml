@@ -13,6 +13,7 @@ parts:
       - file: fig07
       - file: fig08
       - file: fig09
+      - file: fig10
   - caption: Layering experiments
     chapters:
       - file: fig11

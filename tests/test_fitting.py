@@ -105,3 +105,17 @@ def test_covariance_equals_the_normal_equations_and_refuses_a_flat_direction():
     J_flat = np.column_stack([b * g, a * g, rng.normal(size=40)])  # d/da, d/db of (a b) g, plus a third
     with pytest.raises(RuntimeError, match="not identifiable"):
         _covariance(J_flat, np.array([a, b, 1.0]), 0.5, ["a", "b", "c"])
+
+
+def test_surface_mismatch_reads_the_highest_shared_point():
+    import xarray as xr
+
+    z = np.arange(5.0)
+    dem = np.array([[0.5, 0.4, 0.3, 0.1, np.nan], [0.5, 0.6, 0.7, 0.9, 1.0]])
+    ds = xr.Dataset({"phi_s": (("phibar", "z"), dem)}, coords={"phibar": [0.3, 0.7], "z": z})
+    model = np.array([[0.5, 0.5, 0.5, 0.5, 0.5], [0.5, 0.6, 0.7, 0.8, 0.9]])
+    # run 0.3: the model's 0.5 at z = 3 (the DEM's top) against 0.1 -> missed; run 0.7: 0.9 vs 1.0 -> within 0.25
+    assert fitting.surface_mismatch(model, ds) == {0.3: (0.5, 0.1)}
+    assert fitting.surface_mismatch(model, ds, tol=0.05) == {0.3: (0.5, 0.1), 0.7: (0.9, 1.0)}
+    with pytest.raises(ValueError, match="shape"):
+        fitting.surface_mismatch(model[:1], ds)

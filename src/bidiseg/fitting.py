@@ -19,7 +19,8 @@ from . import paper
 from .model import Flux, flux_from_params
 from .steady import Solver
 
-__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms", "PARAM_NAMES"]
+__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms", "surface_mismatch",
+           "PARAM_NAMES"]
 
 PARAM_NAMES = {"cubic": ("A", "phi_n"), "quintic": ("B1", "B2", "B3", "B4"), "quadratic": ("A",)}
 _DEFAULT_X0 = {
@@ -248,3 +249,20 @@ def rms(a: NDArray, b: NDArray) -> float:
     """Root-mean-square difference over the points where both are finite."""
     ok = np.isfinite(a) & np.isfinite(b)
     return float(np.sqrt(np.mean((a[ok] - b[ok]) ** 2)))
+
+
+def surface_mismatch(model: NDArray, ds: xr.Dataset, tol: float = 0.25) -> dict[float, tuple[float, float]]:
+    """The runs whose free-surface composition (the highest point with data) the model misses by ``tol`` or
+    more: phibar -> (model, DEM) surface phi^s (figures 14, 15, 17; figure 15f is the paper's own case)."""
+    dem = ds["phi_s"].transpose("phibar", "z").values
+    if model.shape != dem.shape:
+        raise ValueError(f"model shape {model.shape} does not match the profiles' {dem.shape}")
+    out = {}
+    for pb, m_row, d_row in zip(ds["phibar"].values, model, dem):
+        ok = np.isfinite(m_row) & np.isfinite(d_row)
+        if not ok.any():
+            raise ValueError(f"phibar={pb:g}: no height where both the model and the DEM profile are defined")
+        m_top, d_top = m_row[ok][-1], d_row[ok][-1]
+        if abs(m_top - d_top) >= tol:
+            out[round(float(pb), 6)] = (float(m_top), float(d_top))
+    return out

@@ -150,6 +150,12 @@ CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float | None], str]] =
             "has fallen from 0.96 (strain 8-22) to 0.40 (26-40), but a few large pairs still touch (max g = 4.3 "
             "below 6.7 d^s): the large grains are still being separated."
         ),
+        ("no layering at Φ = 0.54", 6, 0.0, 0.54): (
+            "the mini Lees-Edwards box at Phi = 0.54 (8 x 4 x 6 d^l, strain 40) does layer, if less than at 0.63: the "
+            "§3.1 count on its c = 0.2 d^s profile (averaged over 5 strain units) has a median of 2 (0-5) over the "
+            "last 10 strain units, against 5 (2-5) at Phi = 0.63; its contact value of g falls less (0.64 against "
+            "0.40).  The box is 6 d^l tall, so a few large-grain bands fill it; the paper's is 12 d^l."
+        ),
         ("large grains of a layer form chains along the flow", 6, 0.0, 0.63): (
             "at strain 40 in the mini box the in-layer neighbour directions of the large grains are not yet aligned "
             "with x: 0.29-0.43 of the neighbour pairs lie within 30 degrees of the flow across the five layers "
