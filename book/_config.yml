@@ -21,6 +21,7 @@ sphinx:
     html_context: {default_mode: light}
     html_show_copyright: false
     nb_merge_streams: true
+    nb_render_markdown_format: myst  # tables in Markdown outputs (the intro page status table)
     suppress_warnings: ["mystnb.unknown_mime_type"]
   extra_extensions: []
 
