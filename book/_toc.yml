@@ -24,6 +24,7 @@ parts:
       - file: fig14
       - file: fig15
       - file: fig16
+      - file: fig17
       - file: fig18
       - file: table1
   - caption: Coarse-graining
