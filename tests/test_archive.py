@@ -39,3 +39,13 @@ def test_refit_reproduces_the_stored_parameters(fits_file, file, kind):
         assert fit.params[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
     dist = {k: f"{fit.params[k]:.3g} (Table 1: {paper.TABLE1[(R, kind)][k]})" for k in fit.params}
     print(f"{file} {kind}: {dist}, rms {fit.rms:.3f} over {fit.n} points")
+
+
+def test_fits_cover_exactly_the_25_degree_series():
+    # §6: Table 1 is fitted to the 25-degree profiles; the 23/27-degree series only test it (figure 17)
+    for fits_file in FITS:
+        tier = fits_file.parent.name
+        series = {e["file"] for e in data.Registry(ROOT).entries()
+                  if e["dataset"] == "profiles" and e["selectors"]["tier"] == tier}
+        fitted = set(json.loads(fits_file.read_text()))
+        assert fitted == {f for f in series if "_theta25" in f}, (fitted, series)

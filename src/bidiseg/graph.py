@@ -271,14 +271,15 @@ def fitting_subset(ds, excluded: list[float]):
 
 
 def store_fits(tier: str, root: Path) -> Path:
-    """Fit the cubic and quintic fluxes to every profile series of a tier (§6) and store the parameters, with
-    the sha256 of the file they were fitted to, in ``<tier>/fits.json`` (written atomically)."""
+    """Fit the cubic and quintic fluxes to every 25-degree profile series of a tier (§6: the other angles test
+    the fitted parameters, figure 17) and store the parameters, with the sha256 of the file they were fitted
+    to, in ``<tier>/fits.json`` (written atomically)."""
     from . import fitting
 
     reg = data.Registry(root)
     out = {}
     for e in reg.entries():
-        if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
+        if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier or e["selectors"].get("theta") != paper.FIT_THETA:
             continue
         ds = data.load("profiles", root=root, **e["selectors"])
         excluded = sorted(catalogue.deviations(tier, ds.attrs["R"], ds.attrs["theta"]))

@@ -34,6 +34,9 @@ def c_broad(R: float) -> float:
 
 PHIBARS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
+#: §6: Table 1's parameters are fitted to the 25-degree profiles only; the 23 and 27 degree runs (figure 17) test them
+FIT_THETA = 25
+
 #: Appendix A, Table 2: (R, phibar, theta in degrees). phibar = None stands for 1^- (a single intruder).
 TABLE2: tuple[tuple[float, float | None, float], ...] = (
     ((2, 0.7, 25),)
