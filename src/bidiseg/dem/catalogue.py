@@ -113,6 +113,16 @@ KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
             "at t = 210, 19.6 at t = 810); phi_s goes 0.79 at the base, 0.88 at mid-depth, 0.70 at the surface, "
             "so the surface is only weakly large-enriched (0.09 below the base: 'neither' by bidiseg.phase)."
         ),
+        (3, 23, 0.7): (
+            "not a steady state, as at 25 degrees: no plateau by t_max = 800, the large grains' centre of mass still "
+            "rising (11.1 d^s at t = 30, 17.2 at t = 430, 20.6 at t = 750); phi_s is 0.74-0.79 over the lower two "
+            "thirds and falls only to 0.32 at the surface (the model: a pure large-particle surface)."
+        ),
+        (3, 27, 0.8): (
+            "not a steady state, as at 25 degrees: no plateau by t_max = 800, the large grains' centre of mass still "
+            "rising (9.4 d^s at t = 30, 15.6 at t = 350, 19.8 at t = 750); phi_s stays 0.78-0.86 from the base to the "
+            "surface (0.79 there): the large grains have not reached the surface yet."
+        ),
         (3, 25, 0.9): (
             "small-on-top instead of large-on-top: the large grains start at the base and the flux near phi = 1 is "
             "tiny (f3(0.9) = 0.0045 with Table 1), so after 800 time units they have not risen; the steady-state "
