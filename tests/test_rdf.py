@@ -81,3 +81,12 @@ def test_time_average_and_hard_spheres_exclusion():
 def test_bad_input(pos, box, msg):
     with pytest.raises(ValueError, match=msg):
         rdf.compute(pos, box, r_max=5.0)
+
+
+def test_contact_value_averages_the_window_at_d_l():
+    r = np.arange(0.005, 12, 0.01)
+    g = np.where((r > 5.9) & (r < 6.3), 2.0, 1.0)  # a step exactly over the contact window at d^l = 6
+    assert rdf.contact_value(r, g, d_l=6.0) == pytest.approx(2.0)
+    assert rdf.contact_value(r, g, d_l=3.0) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="bins"):
+        rdf.contact_value(r, g, d_l=20.0)

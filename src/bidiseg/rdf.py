@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["RDF", "compute", "pair_distances", "wrap"]
+__all__ = ["RDF", "compute", "contact_value", "pair_distances", "wrap"]
 
 
 @dataclass
@@ -157,3 +157,13 @@ def compute(
     g = np.zeros_like(counts)
     np.divide(counts, ideal, out=g, where=ideal > 0)
     return RDF(centres, edges, g, counts, len(frames))
+
+
+def contact_value(r: ArrayLike, g: ArrayLike, d_l: float, below: float = 0.1, above: float = 0.3) -> float:
+    """Mean g(r) over d^l - ``below`` < r < d^l + ``above`` (in d^s): how many large pairs touch (figures 9, 10;
+    the paper's peak at r = d^l)."""
+    r, g = np.asarray(r, dtype=float), np.asarray(g, dtype=float)
+    window = (r > d_l - below) & (r < d_l + above)
+    if r.shape != g.shape or not window.any():
+        raise ValueError(f"need r and g of equal shape with bins in ({d_l - below:g}, {d_l + above:g})")
+    return float(g[window].mean())
