@@ -15,7 +15,6 @@ content-addressed product cache.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import coarse, data, paper
+from . import data, paper
 from .dem import catalogue, products
 from .dem.scene import Scene
 
@@ -95,15 +94,18 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
     raise KeyError(f"no producer for {need.label()}")
 
 
-def _code_version() -> str:
-    src = inspect.getsource(coarse) + inspect.getsource(products)
-    return hashlib.sha256(src.encode()).hexdigest()[:12]
+#: Producer versions: bump a dataset's number when a change alters what its producer computes (not when only the
+#: text of the code changes), so exactly the products it makes are rebuilt.  Version 1 is the code of
+#: 2026-12-13 (the archive was re-keyed once from source-text hashes to these numbers).
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 1, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+                                     "field2d": 1}
 
 
 def product_key(need: Need, tier: str) -> str:
+    """Content key of a product: its need, tier, scene keys and its producer's version number."""
     blob = json.dumps({"need": [need.dataset, need.selectors, need.params], "tier": tier,
-                       "scenes": sorted(sc.key() for sc in scenes_for(need, tier)), "code": _code_version()},
-                      sort_keys=True)
+                       "scenes": sorted(sc.key() for sc in scenes_for(need, tier)),
+                       "version": PRODUCER_VERSIONS[need.dataset]}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -192,9 +194,7 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
         raise KeyError(f"no analysis for {need.dataset}")
     rel = f"{tier}/{need.dataset}_{tag}.nc"
     sel = dict(need.sel, tier=tier)
-    path = data.save(ds, need.dataset, rel, sel, root)
-    _key_entry(rel, key, root)
-    return path
+    return data.save(ds, need.dataset, rel, sel, root, key=key)
 
 
 def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs"),
@@ -217,15 +217,6 @@ def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Pat
     return done
 
 
-def _key_entry(rel: str, key: str, root: Path) -> None:
-    reg = data.Registry(root)
-    entries = reg.entries()
-    for e in entries:
-        if e["file"] == rel:
-            e["key"] = key
-    reg.index_path.write_text(json.dumps(entries, indent=1) + "\n")
-
-
 def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[str]:
     """Store every product whose runs have finished.  A series (profiles, cgscan) is stored as soon as one of its
     runs is done: complete, it gets its product key (so plan/build see it as present); partial, it is stored
@@ -236,7 +227,9 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     root = Path(root or data.archive_root())
     log = []
     needs = {n for f in FIGURES.values() for n in f}
-    for need in sorted(needs, key=lambda n: (n.dataset, n.selectors)):
+    replaced: dict[tuple[float, float], set[float]] = {}  # (R, theta) -> phibar taken from new runs (profiles decide)
+    for need in sorted(needs, key=lambda n: (SERIES.index(n.dataset) if n.dataset in SERIES else -1, n.dataset,
+                                              n.selectors)):
         try:
             scenes = scenes_for(need, tier)
         except KeyError:
@@ -253,15 +246,39 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
             continue
         dirs = [run_dir(sc, runs) for sc in done]
         ds = products.series(dirs) if need.dataset == "profiles" else products.cgscan(dirs)
-        ds.attrs["missing_phibar"] = json.dumps(missing)
         rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
-        data.save(ds, need.dataset, rel, dict(need.sel, tier=tier), root)
-        if not missing:
-            _key_entry(rel, product_key(need, tier), root)
-        log.append(f"{rel}: {len(done)} runs" + (f", missing phibar {missing}" if missing else ", complete"))
+        ds, merged = _merge_archived(need, ds, rel, root, tier, replaced)
+        have = [float(pb) for pb in ds.phibar.values]
+        missing = sorted(sc.particles.phibar for sc in scenes
+                         if not any(abs(sc.particles.phibar - pb) < 1e-9 for pb in have))
+        ds.attrs["missing_phibar"] = json.dumps(missing)
+        data.save(ds, need.dataset, rel, dict(need.sel, tier=tier), root,
+                  key=None if missing else product_key(need, tier))
+        log.append(f"{rel}: {len(have)} runs" + (f", missing phibar {missing}" if missing else ", complete")
+                   + "".join(f"\n    {m}" for m in merged))
     if log:
         store_fits(tier, root)
     return log
+
+
+def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: dict) -> tuple[object, list[str]]:
+    """Merge a freshly assembled series into the archived file of the same name (never dropping a phibar).  The
+    profiles series decides which phibar a new run replaces (the steady gate, products.merge_series); the cgscan
+    of the same runs follows that decision."""
+    rs = (float(need.sel["R"]), float(need.sel["theta"]))
+    if not (root / rel).exists():
+        replaced[rs] = {float(pb) for pb in ds.phibar.values}
+        return ds, []
+    old = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+    if need.dataset == "profiles":
+        merged, log = products.merge_series(old, ds)
+        taken = {float(pb) for pb in ds.phibar.values if not any(
+            ln.startswith(f"phibar {pb:g}: kept") for ln in log)}
+        replaced[rs] = taken
+    else:
+        taken = replaced.get(rs, set())
+        merged, log = products.merge_series(old, ds, replace_if=lambda pb, run: pb in taken)
+    return merged, log
 
 
 def fitting_subset(ds, excluded: list[float]):

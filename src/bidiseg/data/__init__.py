@@ -33,12 +33,13 @@ def archive_root() -> Path:
     return Path(__file__).resolve().parents[3] / "data"
 
 
-def save(ds: xr.Dataset, name: str, rel: str, selectors: dict, root: Path | None = None) -> Path:
-    """Write a dataset into the archive (atomically) and register its hash and selectors."""
+def save(ds: xr.Dataset, name: str, rel: str, selectors: dict, root: Path | None = None,
+         key: str | None = None) -> Path:
+    """Write a dataset into the archive (atomically) and register its hash, selectors and product ``key``."""
     root = Path(root or archive_root())
     ds.attrs.setdefault("bidiseg_version", __version__)
     path = write_dataset(ds, name, root / rel)
-    Registry(root).add(rel, name, selectors, ds.attrs["source"])
+    Registry(root).add(rel, name, selectors, ds.attrs["source"], key=key)
     return path
 
 
@@ -56,7 +57,11 @@ def load(name: str, source: str = "auto", root: Path | None = None, **selectors)
             tiers = sorted({h["selectors"].get("tier") for h in hits})
             raise ValueError(f"{name} {selectors}: several tiers in the archive ({tiers}); pass tier=")
         if hits:
-            ds = read_dataset(reg.root / hits[0]["file"], name, reg.hashes().get(hits[0]["file"]))
+            expected = reg.hashes().get(hits[0]["file"])
+            if expected is None:  # indexed but never hashed: it cannot be verified, so it is not read
+                raise HashMismatchError(f"{reg.root / hits[0]['file']} is in {reg.index_path.name} but not in "
+                                        f"{reg.reg_path.name}: it cannot be verified; re-save it or remove its entry")
+            ds = read_dataset(reg.root / hits[0]["file"], name, expected)
             ds.attrs["loaded_from"] = "shipped"
             return ds
         errors.append(f"not in the shipped archive {reg.root}")

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import xarray as xr
@@ -77,14 +80,45 @@ class Registry:
     def entries(self) -> list[dict]:
         return json.loads(self.index_path.read_text()) if self.index_path.exists() else []
 
-    def add(self, rel: str, name: str, selectors: dict, source: str) -> None:
-        hashes = self.hashes()
-        hashes[rel] = sha256(self.root / rel)
-        entries = [e for e in self.entries() if e["file"] != rel]
-        entries.append({"file": rel, "dataset": name, "selectors": selectors, "source": source})
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """An exclusive lock on the registry and index (``.registry.lock``): every read-modify-write of them
+        holds it, so processes saving into one archive never lose each other's entries."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        with open(self.root / ".registry.lock", "a") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    def _write(self, hashes: dict[str, str], entries: list[dict]) -> None:
         entries.sort(key=lambda e: e["file"])
         _atomic_text(self.reg_path, "".join(f"{f} sha256:{h}\n" for f, h in sorted(hashes.items())))
         _atomic_text(self.index_path, json.dumps(entries, indent=1) + "\n")
+
+    def add(self, rel: str, name: str, selectors: dict, source: str, key: str | None = None) -> None:
+        """Register ``rel`` (hash, dataset, selectors, source; ``key`` = its build-graph product key).  A file
+        re-registered without a key loses its old one (it is no longer that product)."""
+        with self.lock():
+            hashes = self.hashes()
+            hashes[rel] = sha256(self.root / rel)
+            entries = [e for e in self.entries() if e["file"] != rel]
+            entry = {"file": rel, "dataset": name, "selectors": selectors, "source": source}
+            if key is not None:
+                entry["key"] = key
+            entries.append(entry)
+            self._write(hashes, entries)
+
+    def set_key(self, rel: str, key: str) -> None:
+        """Record the product key of a registered file."""
+        with self.lock():
+            entries = self.entries()
+            hit = [e for e in entries if e["file"] == rel]
+            if not hit:
+                raise LookupError(f"{rel} is not registered in {self.index_path}")
+            hit[0]["key"] = key
+            self._write(self.hashes(), entries)
 
     def find(self, name: str, selectors: dict) -> list[dict]:
         def match(e: dict) -> bool:

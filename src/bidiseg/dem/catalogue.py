@@ -11,6 +11,8 @@ accuracy axis at twice the cost.  ``smoke`` runs in CI (< 3 min per scene) and o
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
@@ -26,7 +28,35 @@ TIERS: dict[str, dict] = {
                "steady": S.Steady(window=100.0, t_min=400.0, t_max=2500.0), "samples": (10, 100.0)},
     "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
               "steady": S.Steady(window=100.0, t_min=400.0, t_max=5000.0), "samples": (10, 100.0)},
+    # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
+    # conditions; t_c from the convergence pair (tc_pair), 0.02 until measured
+    "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.02, "settle": 80.0, "u0": 50.0,
+             "base": "mixed", "both_ics": True, "settle_damping": 0.2,
+             "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
 }
+
+#: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains
+DEEP_BOXES = ((3, 2), (4, 2), (3, 3), (4, 3), (4, 4), (5, 4), (6, 4), (6, 5), (8, 5), (8, 6), (10, 6))
+DEEP_MIN_LARGE = 50
+
+
+def n_large(R: float, phibar: float, mass: float, Lx: float, Ly: float, poly_l: float = 0.1) -> float:
+    """Expected number of large grains in an Lx x Ly d^l box (rho_* = 1, uniform +-poly_l diameters)."""
+    from math import pi
+
+    return (1 - phibar) * mass * Lx * Ly * R**2 / (pi / 6 * R**3 * (1 + poly_l**2))
+
+
+def deep_box(R: float, phibar: float | None) -> tuple[int, int]:
+    """The smallest DEEP_BOXES entry with >= DEEP_MIN_LARGE large grains (an intruder run takes the smallest box;
+    R < 4 starts at 4 x 2 d^l, as mini)."""
+    boxes = [b for b in DEEP_BOXES if R >= 4 or b != (3, 2)]
+    if phibar is None:
+        return boxes[0]
+    for b in boxes:
+        if n_large(R, phibar, paper.MASS_PER_AREA, *b) >= DEEP_MIN_LARGE:
+            return b
+    raise ValueError(f"no deep box holds {DEEP_MIN_LARGE} large grains at R = {R}, phibar = {phibar}")
 
 #: Lees–Edwards boxes per tier (in d^l) and the simulated strain.  The paper (§3.2) uses 48 x 10 x 12 d^l and finds
 #: every run layered by strain 60, shorter boxes layering sooner; mini is a 8 x 4 x 6 d^l box (25k grains) to
@@ -44,15 +74,25 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
-def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1, **outputs) -> S.Scene:
-    """One inclined-plane run of Table 2 (phibar None = a single large intruder, 1^-)."""
+def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1,
+          initial_condition: str = "small_on_top", **outputs) -> S.Scene:
+    """One inclined-plane run of Table 2 (phibar None = a single large intruder, 1^-).
+
+    A ``large_on_top`` run's name ends in ``_largetop`` (§2.1's check of independence from the start)."""
     t = TIERS[tier]
-    Lx, Ly = t["box"][0] if R < 4 else t["box"][1]
+    if t["box"] == "min_large":
+        Lx, Ly = deep_box(R, phibar)
+    else:
+        Lx, Ly = t["box"][0] if R < 4 else t["box"][1]
     n, every = t["samples"]
     name = f"chute_R{_fmt(R)}_" + ("intruder" if phibar is None else f"phi{_fmt(phibar)}") + f"_th{_fmt(theta)}"
+    if initial_condition == "large_on_top":
+        name += "_largetop"
     return S.Scene(
         name=name,
-        flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"], initial_surface_velocity=t.get("u0", 0.0)),
+        flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"], initial_surface_velocity=t.get("u0", 0.0),
+                             base=t.get("base", "layered"), initial_condition=initial_condition,
+                             settle_damping=t.get("settle_damping", 0.0)),
         particles=S.ParticleSet(R=R, phibar=phibar if phibar is not None else 0.999, mass_per_area=t["mass"],
                                 intruder=phibar is None),
         contact=S.Contact(t_c=t["t_c"]),
@@ -61,6 +101,22 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
         tier=tier,
         seed=seed,
     )
+
+
+#: The t_c convergence test of the deep tier (R = 6, phibar = 0.5, the deep box): the same start run for a fixed
+#: window (no steady detection) at each t_c, then sampled TC_PAIR_SAMPLES; compared by bulk Phi and phi^s(z)
+TC_PAIR_TC = (0.04, 0.02, 0.01)
+TC_PAIR_WINDOW = 300.0
+TC_PAIR_SAMPLES = (10, 20.0)
+
+
+def tc_pair(t_c: float) -> S.Scene:
+    """One member of the deep tier's t_c convergence series: R = 6, phibar = 0.5, 25 degrees, at contact time t_c."""
+    base = chute(6, 0.5, 25, "deep")
+    n, every = TC_PAIR_SAMPLES
+    return replace(base, name=f"tcpair_R6_phi0.5_tc{_fmt(t_c)}", contact=S.Contact(t_c=t_c),
+                   steady=S.Steady(window=100.0, t_min=TC_PAIR_WINDOW, t_max=TC_PAIR_WINDOW),
+                   outputs=S.Outputs(n_samples=n, sample_every=every))
 
 
 def shear(Phi: float, tier: str, seed: int = 1) -> S.Scene:
@@ -86,15 +142,22 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
     if tier not in TIERS:
         raise ValueError(f"tier must be one of {sorted(TIERS)}, got {tier!r}")
     out: dict[str, S.Scene] = {}
+    ics = ("small_on_top", "large_on_top") if TIERS[tier].get("both_ics") else ("small_on_top",)
     for R, pb, th in paper.TABLE2:
         extra = {"spacetime": True} if (R, pb, th) == (6, 0.4, 25) else {}
         if pb == 0.7 and th == 25:
             extra["snapshots"] = True
-        sc = chute(R, pb, th, tier, **extra)
-        out[sc.name] = sc
-    for Phi in paper.LEES_EDWARDS_PHI:
-        sc = shear(Phi, tier)
-        out[sc.name] = sc
+        for ic in ics:
+            sc = chute(R, pb, th, tier, initial_condition=ic, **extra)
+            out[sc.name] = sc
+    if tier in SHEAR_TIERS:
+        for Phi in paper.LEES_EDWARDS_PHI:
+            sc = shear(Phi, tier)
+            out[sc.name] = sc
+    if tier == "deep":
+        for t_c in TC_PAIR_TC:
+            sc = tc_pair(t_c)
+            out[sc.name] = sc
     return out
 
 

@@ -82,7 +82,12 @@ def chute_groups(n_base: int) -> list[str]:
 
 def settle_commands(scene: Scene) -> list[str]:
     """Inclined plane, stage 1: everything settles under normal gravity onto the wall."""
-    return wall_commands(scene) + ["fix grav all gravity 1.0 vector 0 0 -1", "fix nve all nve/sphere"]
+    cmds = wall_commands(scene) + ["fix grav all gravity 1.0 vector 0 0 -1", "fix nve all nve/sphere"]
+    rate = scene.flow.settle_damping
+    if rate > 0:  # drag proportional to mass (rho_* = 1): fix viscous gamma is per particle, scaled per type
+        R = scene.particles.R
+        cmds.append(f"fix settledrag all viscous {rate * _mass(1.0):.10g} scale {LARGE} {R**3:.10g}")
+    return cmds
 
 
 def flow_commands(scene: Scene, fresh: bool) -> list[str]:
@@ -92,13 +97,15 @@ def flow_commands(scene: Scene, fresh: bool) -> list[str]:
     cmds = []
     if fresh:
         cmds += ["unfix nve", "unfix grav", "unfix wall", "velocity base set 0 0 0", "fix freeze base setforce 0 0 0"]
+        if scene.flow.settle_damping > 0:
+            cmds += ["unfix settledrag"]
     else:
         cmds += ["fix freeze base setforce 0 0 0"]
     cmds += wall_commands(scene, "flow")
     u0 = scene.flow.initial_surface_velocity
     if fresh and u0 > 0:
         R = scene.particles.R
-        zb = scene.flow.base_thickness * R  # base top, approximately
+        zb = (R if scene.flow.base == "mixed" else scene.flow.base_thickness * R)  # base top, approximately
         h = scene.particles.mass_per_area / 0.58  # flow depth at Phi ~ 0.58
         cmds += [
             # zeta = (z - zb)/h clamped to [0, 1] with ternary (LAMMPS has no math min/max)

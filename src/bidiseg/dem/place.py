@@ -62,6 +62,66 @@ def _lattice(d: np.ndarray, Lx: float, Ly: float, z0: float, rng: np.random.Gene
     return np.column_stack([x, y, z]), z0 + (layer.max() + 1) * cell
 
 
+def _monolayer(d: np.ndarray, Lx: float, Ly: float, rng: np.random.Generator, max_tries: int = 200_000) -> np.ndarray:
+    """Random sequential addition of spheres of diameters ``d`` resting on z = 0 (centres at z = d/2), no two
+    overlapping under x-y periodicity.  Raises if the area fraction asked for cannot be reached."""
+    xy = np.zeros((0, 2))
+    placed: list[float] = []
+    tries = 0
+    for di in d:
+        while True:
+            tries += 1
+            if tries > max_tries:
+                raise RuntimeError(f"could not place {len(d)} base grains in a {Lx:g} x {Ly:g} box (area fraction too high)")
+            p = rng.random(2) * (Lx, Ly)
+            if len(placed) == 0:
+                break
+            dx = np.abs(xy - p)
+            dx = np.minimum(dx, (Lx, Ly) - dx)
+            if np.all(np.hypot(dx[:, 0], dx[:, 1]) >= 0.5 * (di + np.asarray(placed)) * 1.001):
+                break
+        xy = np.vstack([xy, p])
+        placed.append(di)
+    return np.column_stack([xy, 0.5 * d])
+
+
+#: The mixed base (§2.1): area fraction of its large-grain monolayer, and the fraction of the voids of the slab
+#: 0 < z < d^l that its small grains fill (at packing 0.58): the large grains' caps stand ~0.2 d^l proud.
+MIXED_BASE_AREA_FRACTION = 0.45
+MIXED_BASE_FILL = 0.8
+
+
+def _mixed_base(rng: np.random.Generator, R: float, poly_l: float, poly_s: float, Lx: float, Ly: float):
+    """§2.1's rough base: a random monolayer of large grains on the plane, small grains poured into its gaps.
+
+    Returns (positions, diameters, types, top of the placed base)."""
+    A = Lx * Ly
+    n_l = max(1, int(round(MIXED_BASE_AREA_FRACTION * A / (pi / 4 * R**2))))
+    db_l = R * (1 + poly_l * (2 * rng.random(n_l) - 1)) if poly_l > 0 else np.full(n_l, R)
+    xb_l = _monolayer(db_l, Lx, Ly, rng)
+    voids = A * R - np.sum(pi / 6 * db_l**3)
+    db_s = _draw(rng, 1.0, poly_s, 0.58 * MIXED_BASE_FILL * voids)
+    xb_s, z = _lattice(db_s, Lx, Ly, 1.05 * db_l.max(), rng)  # poured from above the large grains
+    x = np.vstack([xb_l, xb_s])
+    d = np.concatenate([db_l, db_s])
+    t = np.concatenate([np.full(len(db_l), LARGE), np.full(len(db_s), SMALL)])
+    return x, d, t, z
+
+
+def _layered_base(rng: np.random.Generator, R: float, poly_l: float, poly_s: float, Lx: float, Ly: float,
+                  thickness: float):
+    """The mini-era base: a 50/50 (by volume) mixture of ``thickness`` d^l at Phi ~ 0.6, large lattice first."""
+    Vb = 0.6 * thickness * R * Lx * Ly
+    db_l = _draw(rng, R, poly_l, 0.5 * Vb)
+    db_s = _draw(rng, 1.0, poly_s, 0.5 * Vb)
+    xb_l, z = _lattice(db_l, Lx, Ly, 0.0, rng)
+    xb_s, z = _lattice(db_s, Lx, Ly, z, rng)
+    x = np.vstack([xb_l, xb_s])
+    d = np.concatenate([db_l, db_s])
+    t = np.concatenate([np.full(len(db_l), LARGE), np.full(len(db_s), SMALL)])
+    return x, d, t, z
+
+
 def place(scene: Scene) -> Placement:
     rng = np.random.default_rng(scene.seed)
     p, R = scene.particles, scene.particles.R
@@ -75,19 +135,22 @@ def place(scene: Scene) -> Placement:
         else:
             d_s = _draw(rng, 1.0, p.poly_s, p.phibar * V)
             d_l = _draw(rng, R, p.poly_l, (1 - p.phibar) * V)
-        # base: a 50/50 (by volume) mixture of thickness base_thickness d^l at Phi ~ 0.6
-        Vb = 0.6 * flow.base_thickness * R * Lx * Ly
-        db_l = _draw(rng, R, p.poly_l, 0.5 * Vb)
-        db_s = _draw(rng, 1.0, p.poly_s, 0.5 * Vb)
-        xb_l, z = _lattice(db_l, Lx, Ly, 0.0, rng)
-        xb_s, z = _lattice(db_s, Lx, Ly, z, rng)
-        x_l, z = _lattice(d_l, Lx, Ly, z, rng)
-        x_s, z = _lattice(d_s, Lx, Ly, z, rng)
-        x = np.vstack([xb_l, xb_s, x_l, x_s])
-        d = np.concatenate([db_l, db_s, d_l, d_s])
-        t = np.concatenate([np.full(len(db_l), LARGE), np.full(len(db_s), SMALL),
-                            np.full(len(d_l), LARGE), np.full(len(d_s), SMALL)])
-        return Placement(x, d, t, (Lx, Ly, 1.5 * z + 10 * R), len(db_l) + len(db_s))
+        if flow.base == "mixed":
+            xb, db, tb, z = _mixed_base(rng, R, p.poly_l, p.poly_s, Lx, Ly)
+        else:
+            xb, db, tb, z = _layered_base(rng, R, p.poly_l, p.poly_s, Lx, Ly, flow.base_thickness)
+        # the flowing grains (§2.1): small on a layer of large (the paper's start), or large on small
+        order = [(d_l, LARGE), (d_s, SMALL)]
+        if flow.initial_condition == "large_on_top":
+            order.reverse()
+        xs, ds, ts = [xb], [db], [tb]
+        for dv, tv in order:
+            xv, z = _lattice(dv, Lx, Ly, z, rng)
+            xs.append(xv)
+            ds.append(dv)
+            ts.append(np.full(len(dv), tv))
+        x, d, t = np.vstack(xs), np.concatenate(ds), np.concatenate(ts)
+        return Placement(x, d, t, (Lx, Ly, 1.5 * z + 10 * R), len(db))
     assert isinstance(flow, SimpleShear)
     Lx, Ly, Lz = flow.Lx * R, flow.Ly * R, flow.Lz * R
     V = p.solids_fraction * Lx * Ly * Lz

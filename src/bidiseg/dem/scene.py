@@ -14,6 +14,15 @@ import json
 from dataclasses import asdict, dataclass, field
 from math import log, pi
 
+BASES = ("layered", "mixed")
+INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
+
+#: Fields added after runs were archived: left out of the spec (and so of the key) while they hold their default,
+#: so every existing scene keeps its key (tests/data/scene_keys.json freezes them).
+_KEYLESS_DEFAULTS: dict[str, dict[str, object]] = {
+    "flow": {"base": "layered", "initial_condition": "small_on_top", "settle_damping": 0.0},
+}
+
 
 @dataclass(frozen=True)
 class InclinedPlane:
@@ -28,6 +37,22 @@ class InclinedPlane:
     # tilts, to shorten the spin-up (the steady state does not depend on the initial condition, §2.1)
     initial_surface_velocity: float = 0.0
     kind: str = "inclined_plane"
+    # "layered" (the mini-era base: a large-grain lattice with small grains settled on it, base_thickness d^l) or
+    # "mixed" (§2.1: one frozen monolayer of large grains with its gaps filled by frozen small grains, so the base
+    # is rough at both scales and small grains of the flow cannot enter it)
+    base: str = "layered"
+    # §2.1: "small_on_top" (a layer of small grains on a layer of large ones, the paper's) or "large_on_top" (the
+    # paper's check that the steady state does not depend on the start)
+    initial_condition: str = "small_on_top"
+    # viscous drag rate (1/time, force = -rate * m * v) while settling, so a paper-depth column lands at its terminal
+    # speed g/rate instead of ~(2 g H)^1/2: a 250 d^s fall at t_c = 0.04 pushed base grains through the wall
+    settle_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.base not in BASES:
+            raise ValueError(f"base must be one of {BASES}, got {self.base!r}")
+        if self.initial_condition not in INITIAL_CONDITIONS:
+            raise ValueError(f"initial_condition must be one of {INITIAL_CONDITIONS}, got {self.initial_condition!r}")
 
 
 @dataclass(frozen=True)
@@ -139,8 +164,15 @@ class Scene:
             raise ValueError("an inclined-plane scene needs particles.mass_per_area")
 
     def spec(self) -> dict:
-        """The canonical, JSON-serialisable description (what the content hash is taken of)."""
-        return asdict(self)
+        """The canonical, JSON-serialisable description (what the content hash is taken of).
+
+        Fields in ``_KEYLESS_DEFAULTS`` are omitted while they hold their default value."""
+        spec = asdict(self)
+        for part, defaults in _KEYLESS_DEFAULTS.items():
+            for k, v in defaults.items():
+                if spec[part].get(k, v) == v:
+                    spec[part].pop(k, None)
+        return spec
 
     def key(self) -> str:
         blob = json.dumps(self.spec(), sort_keys=True, separators=(",", ":"))
@@ -148,7 +180,10 @@ class Scene:
 
     @classmethod
     def from_spec(cls, spec: dict) -> Scene:
-        flow_cls = InclinedPlane if spec["flow"]["kind"] == "inclined_plane" else SimpleShear
+        kinds = {"inclined_plane": InclinedPlane, "simple_shear": SimpleShear}
+        if spec["flow"].get("kind") not in kinds:
+            raise ValueError(f"unknown flow kind {spec['flow'].get('kind')!r}; expected one of {sorted(kinds)}")
+        flow_cls = kinds[spec["flow"]["kind"]]
         return cls(
             name=spec["name"],
             flow=flow_cls(**spec["flow"]),
