@@ -63,6 +63,24 @@ def test_smoke_chute_r3_large_particles_rise(smoke_r3):
     assert com[-1] - com[1] > 0.3  # the large particles' centre of mass rises during the flow
     prof = products.chute_profile(d)
     assert np.isfinite(float(prof["h"])) and float(prof["h"]) > 15
+    # what the steady gate needs is kept: every sample's profile and the large grains' centre of mass
+    assert prof["phi_s_samples"].shape == (sc.outputs.n_samples, prof.sizes["z"])
+    assert np.all(np.isfinite(prof["z_com"])) and float(prof["n_large"]) > 0 and 0.3 < float(prof["bulk_Phi"]) < 0.7
+
+
+def test_archiving_a_run_merges_into_the_archived_series(smoke_r3, tmp_path):
+    from test_keys_and_archive import _series
+
+    from bidiseg import data, graph
+
+    _, _, runs = smoke_r3
+    data.save(_series([0.3], [10.0], 0.4), "profiles", "smoke/profiles_R3_theta25.nc",
+              {"R": 3, "theta": 25, "tier": "smoke"}, tmp_path)
+    log = graph.archive_finished("smoke", runs, root=tmp_path)
+    ds = data.load("profiles", root=tmp_path, R=3, theta=25, tier="smoke")
+    assert list(ds.phibar.values) == [0.3, 0.5], log  # the archived phibar = 0.3 is kept
+    assert np.all(np.isnan(ds.phi_s_samples.sel(phibar=0.3))) and np.isfinite(ds.phi_s_samples.sel(phibar=0.5)).any()
+    assert json.loads(ds.attrs["scene"])["0.3"] == "s0.3"
 
 
 def test_same_spec_same_seed_gives_identical_output(smoke_r3, tmp_path):

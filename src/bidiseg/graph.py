@@ -60,16 +60,25 @@ FIGURES: dict[str, list[Need]] = {
     "fig15": [_profiles(6, 25)],
     "fig16": [_profiles(3, 25), _profiles(6, 25)],
     "fig17": [_profiles(3, 23), _profiles(3, 27), _profiles(6, 23), _profiles(6, 27)],
-    "fig07": [Need.of("spacetime", R=6, Phi=0.63)],
-    "fig08": [Need.of("field2d", R=6, Phi=0.63), Need.of("snapshots", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63)],
-    "fig09": [Need.of("rdf", R=6, Phi=0.63)],
+    # figures 7-9: the short box (Lx = 8 d^l at mini) and the long one (catalogue.LONG_SHEAR) beside it
+    "fig07": [Need.of("spacetime", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63, Lx=24)],
+    "fig08": [Need.of("field2d", R=6, Phi=0.63), Need.of("snapshots", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63),
+              Need.of("field2d", R=6, Phi=0.63, Lx=24), Need.of("snapshots", R=6, Phi=0.63, Lx=24)],
+    "fig09": [Need.of("rdf", R=6, Phi=0.63), Need.of("rdf", R=6, Phi=0.63, Lx=24)],
     "fig10": [Need.of(d, R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI for d in ("rdf", "spacetime")],
-    "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R, pb, th in paper.TABLE2 if pb == 0.7 and th == 25],
+    "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R],
     "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4)],
     "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
     "fig12": [Need.of("snapshots", R=6, theta=25, phibar=0.5), Need.of("cgscan", R=6, theta=25)],
     "fig19": [Need.of("cgscan", R=3, theta=25), Need.of("cgscan", R=6, theta=25)],
     "fig13": [],
+    "fig11": [],  # a schematic drawn from the dimensions of §3.3: no data
+    # figure 4: every 25-degree run's surface -- the two series, the R scan at 0.7 and the intruders (phibar = 1^-)
+    "fig04": [_profiles(3, 25), _profiles(6, 25)]
+    + [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R if R not in (3, 6)]
+    + [Need.of("snapshots", R=R, theta=th, phibar=pb) for R, pb, th in paper.TABLE2
+       if th == 25 and pb is not None and R not in (3, 6) and pb != 0.7]
+    + [Need.of("snapshots", R=R, theta=25, intruder=1) for R, pb, th in dict.fromkeys(paper.TABLE2) if pb is None],
     "fig18": [Need.of("snapshots", R=R, theta=25, phibar=pb) for R in (3, 6) for pb in paper.PHIBARS],
 }
 
@@ -85,19 +94,24 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
         return [sc for sc in cat.values() if sc.name.startswith("chute") and not sc.particles.intruder
                 and sc.particles.R == s["R"] and sc.flow.theta == s["theta"]]
     if need.dataset in ("spacetime", "snapshots") and "theta" in s:
-        name = f"chute_R{s['R']:g}_phi{s['phibar']:g}_th{s['theta']:g}"
+        which = "intruder" if s.get("intruder") else f"phi{s['phibar']:g}"
+        name = f"chute_R{s['R']:g}_{which}_th{s['theta']:g}"
         if name not in cat:
             raise KeyError(f"no catalogue run {name} for {need.label()}")
         return [cat[name]]
     if need.dataset in ("spacetime", "rdf", "field2d", "snapshots"):
-        return [cat[f"shear_R6_Phi{s['Phi']:g}"]]
+        name = f"shear_R6_Phi{s['Phi']:g}" + (f"_Lx{s['Lx']:g}" if "Lx" in s else "")
+        if name not in cat:
+            raise KeyError(f"no catalogue run {name} for {need.label()} at tier {tier!r}")
+        return [cat[name]]
     raise KeyError(f"no producer for {need.label()}")
 
 
 #: Producer versions: bump a dataset's number when a change alters what its producer computes (not when only the
 #: text of the code changes), so exactly the products it makes are rebuilt.  Version 1 is the code of
 #: 2026-12-13 (the archive was re-keyed once from source-text hashes to these numbers).
-PRODUCER_VERSIONS: dict[str, int] = {"profiles": 1, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+#: profiles 2: each sample's phi_s(z), the large grains' centre of mass and the flow quality (bulk Phi, slip, n_large).
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 2, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
                                      "field2d": 1}
 
 
@@ -144,6 +158,9 @@ def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path
     from .dem.run import state
 
     root = Path(root or data.archive_root())
+    unknown = [f for f in figs if f not in FIGURES]
+    if unknown:
+        raise KeyError(f"unknown figure(s) {unknown}; known: {', '.join(sorted(FIGURES))}")
     needs = list(dict.fromkeys(n for f in figs for n in FIGURES[f]))
     items = []
     for need in needs:

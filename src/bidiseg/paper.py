@@ -50,6 +50,10 @@ TABLE2: tuple[tuple[float, float | None, float], ...] = (
     + tuple((6, pb, 27) for pb in (0.2, 0.5, 0.7))
 )
 
+#: Figure 3: the size ratios shown at phibar = 0.7 and 25 degrees ("R = 2 to R = 7"; §2.2 describes R = 4, 5 and 7,
+#: which Table 2 does not list at 0.7)
+FIGURE3_R = (2, 3, 4, 5, 5.2, 5.4, 5.6, 6, 7)
+
 #: Lees–Edwards runs (§3.2, Appendix A): R = 6, phi_s = 0.5, solids fraction Phi.
 LEES_EDWARDS_PHI = (0.54, 0.57, 0.60, 0.63)
 

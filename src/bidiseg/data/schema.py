@@ -21,6 +21,16 @@ SCHEMAS: dict[str, dict] = {
         },
         "coords": {"phibar": (ONE, "bulk small-particle fraction phibar^s"), "z": (LENGTH, "slope-normal height above the base")},
         "attrs": ["R", "theta", "c", "base_offset"],
+        # what the steady-state gate (bidiseg.steadiness) and the flow checks need; written by the profiles producer
+        # from version 2 on (the series archived before it keep time averages only)
+        "optional": {
+            "phi_s_samples": (("phibar", "sample", "z"), ONE, "phi^s of each sampled snapshot, before time-averaging"),
+            "z_com": (("phibar", "sample"), LENGTH, "centre of mass of the large grains in each sample, above the base"),
+            "t_sample": (("phibar", "sample"), TIME, "time of each sample since the flow started"),
+            "bulk_Phi": (("phibar",), ONE, "bulk solids fraction: median Phi over h/4 < z < 3h/4"),
+            "slip": (("phibar",), ONE, "base slip u(0) / u(0.95 h)"),
+            "n_large": (("phibar",), ONE, "number of large grains in the flow"),
+        },
     },
     "spacetime": {
         "vars": {
@@ -82,6 +92,10 @@ def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
             raise SchemaError(f"{name}: variable {var!r} has dims {ds[var].dims}, expected {dims}")
         if ds[var].attrs.get("units") != units:
             raise SchemaError(f"{name}: variable {var!r} has units {ds[var].attrs.get('units')!r}, expected {units!r}")
+    for var, (dims, units, _) in sch.get("optional", {}).items():
+        if var in ds.variables and (tuple(ds[var].dims) != tuple(dims) or ds[var].attrs.get("units") != units):
+            raise SchemaError(f"{name}: optional variable {var!r} must have dims {dims} and units {units!r}, got "
+                              f"{ds[var].dims} and {ds[var].attrs.get('units')!r}")
     for coord, (units, _) in sch["coords"].items():
         if coord not in ds.coords:
             raise SchemaError(f"{name}: missing coordinate {coord!r}")
@@ -102,7 +116,7 @@ def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
 def annotate(ds: xr.Dataset, name: str) -> xr.Dataset:
     """Put the schema's units and long names on every variable and coordinate (CF style)."""
     sch = SCHEMAS[name]
-    for var, (_, units, long_name) in sch["vars"].items():
+    for var, (_, units, long_name) in (sch["vars"] | sch.get("optional", {})).items():
         if var in ds.variables:
             ds[var].attrs.update(units=units, long_name=long_name)
     for coord, (units, long_name) in sch["coords"].items():

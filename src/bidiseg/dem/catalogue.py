@@ -137,6 +137,23 @@ def shear(Phi: float, tier: str, seed: int = 1) -> S.Scene:
     )
 
 
+#: §3.2's argument that layering is no periodic artefact needs a box long enough that two grains do not meet again
+#: every few strain units (Lx = 8 d^l: every 8): a second Lees–Edwards box per tier, at Phi = 0.63, to strain 132
+LONG_SHEAR: dict[str, dict] = {
+    "smoke": {"box": (6, 3, 3), "strain": 4.0},
+    "mini": {"box": (24, 4, 6), "strain": 132.0},
+}
+
+
+def long_shear(tier: str, Phi: float = 0.63) -> S.Scene:
+    """The long Lees–Edwards box of a tier (name ``shear_R6_Phi0.63_Lx24`` at mini): Lx from LONG_SHEAR."""
+    base = shear(Phi, tier)
+    Lx, Ly, Lz = LONG_SHEAR[tier]["box"]
+    strain = LONG_SHEAR[tier]["strain"]
+    return replace(base, name=f"{base.name}_Lx{Lx:g}", flow=replace(base.flow, Lx=Lx, Ly=Ly, Lz=Lz),
+                   steady=replace(base.steady, t_max=strain))
+
+
 def catalogue(tier: str) -> dict[str, S.Scene]:
     """Every run of Table 2 and the Lees–Edwards runs, at one tier."""
     if tier not in TIERS:
@@ -150,9 +167,18 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
         for ic in ics:
             sc = chute(R, pb, th, tier, initial_condition=ic, **extra)
             out[sc.name] = sc
+    # figure 3 shows R = 4, 5, 7 at phibar = 0.7 too, which Table 2 does not list: run them as well
+    for R in paper.FIGURE3_R:
+        if (R, 0.7, 25) not in paper.TABLE2:
+            for ic in ics:
+                sc = chute(R, 0.7, 25, tier, initial_condition=ic, snapshots=True)
+                out[sc.name] = sc
     if tier in SHEAR_TIERS:
         for Phi in paper.LEES_EDWARDS_PHI:
             sc = shear(Phi, tier)
+            out[sc.name] = sc
+        if tier in LONG_SHEAR:
+            sc = long_shear(tier)
             out[sc.name] = sc
     if tier == "deep":
         for t_c in TC_PAIR_TC:

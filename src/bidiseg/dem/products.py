@@ -55,42 +55,79 @@ def base_top(run_dir: Path) -> float:
     return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
 
 
-def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
-    """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run (c defaults to 0.8 d^l)."""
+def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
+    """Per-sample coarse-grained profiles of one finished chute run, above the base top (c defaults to 0.8 d^l):
+    ``z``, ``profiles`` (coarse.Profile1D per sample), ``u`` (per sample, or empty), the sample times ``t``
+    (from the start of the flow) and the large grains' centre of mass ``z_com`` in each sample (d^s above the
+    base top), and the run's scene, state and base top."""
     scene, state, _ = run_info(run_dir)
     R = scene.particles.R
     c = 0.8 * R if c is None else c
     z_base = base_top(run_dir)
-    samples = sorted((run_dir / "dumps").glob("sample_*.txt"))
-    if not samples:
+    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    if not files:
         raise RuntimeError(f"{run_dir}: no sample dumps")
     Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
-    zmax = max(float(read_dump(s)["z"].max()) for s in samples[:1]) - z_base + 3 * c + 2 * R
+    dumps = [read_dump(f) for f in files]
+    zmax = float(dumps[0]["z"].max()) - z_base + 3 * c + 2 * R
     z = np.arange(0.0, zmax, DZ)
-    profs, us = [], []
-    for s in samples:
-        d = read_dump(s)
+    profs, us, t, z_com = [], [], [], []
+    for d in dumps:
         zi = d["z"] - z_base
         sp = (d["type"] == 2).astype(float)
         profs.append(coarse.profile_1d(zi, d["diameter"], sp, Lx, Ly, z, c))
         if "vx" in d:
             us.append(coarse.velocity_1d(zi, d["diameter"], d["vx"], Lx, Ly, z, c))
+        large = d["type"] == 2
+        m = d["diameter"][large] ** 3
+        z_com.append(float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan)
+        t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.settle_time)
+    return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
+            "scene": scene, "state": state, "base_top": z_base, "n_large": int(np.sum(dumps[0]["type"] == 2))}
+
+
+def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dict[str, float]:
+    """§2.1 flow checks of one time-averaged run: h, the bulk solids fraction (median Phi over the middle half of
+    the depth, h/4 < z < 3h/4) and the base slip u(0) / u(0.95 h) (the issue's target: <= 0.05)."""
+    z, Phi, u = np.asarray(z), np.asarray(Phi), np.asarray(u)
+    mid = (z > h / 4) & (z < 3 * h / 4)
+    ok_u = np.isfinite(u)
+    if not np.isfinite(h) or not mid.any() or not ok_u.any():
+        return {"h": float(h), "bulk_Phi": float("nan"), "slip": float("nan")}
+    u0 = float(u[np.flatnonzero(ok_u)[0]])
+    u95 = float(np.interp(0.95 * h, z[ok_u], u[ok_u]))
+    return {"h": float(h), "bulk_Phi": float(np.nanmedian(Phi[mid])), "slip": u0 / u95 if u95 else float("nan")}
+
+
+def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
+    """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run (c defaults to 0.8 d^l), with what the
+    steady-state gate needs (each sample's phi_s(z), the large grains' centre of mass and the sample times) and
+    the flow quality (h, bulk Phi, base slip, number of large grains)."""
+    sp = sampled_profiles(run_dir, c)
+    state, z, c, profs, us = sp["state"], sp["z"], sp["c"], sp["profiles"], sp["u"]
+    R = sp["scene"].particles.R
     avg = coarse.time_average(profs)
     h = coarse.free_surface(z, avg.Phi, 0.1)
-    phi_s = avg.phi_s
     valid = (z >= 1.5 * R) & (z <= h)
-    phi_s = np.where(valid, phi_s, np.nan)
+    phi_s = np.where(valid, avg.phi_s, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_sample = np.array([np.where(valid, p.Phi_s / (p.Phi_s + p.Phi_l), np.nan) for p in profs])
     if us:
         us_arr = np.array(us)
         n_ok = np.sum(np.isfinite(us_arr), axis=0)
         u = np.where(n_ok > 0, np.nansum(us_arr, axis=0) / np.maximum(n_ok, 1), np.nan)
     else:
         u = np.full_like(z, np.nan)
+    u = np.where(z <= h, u, np.nan)
+    q = flow_quality(z, avg.Phi, u, h)
     return xr.Dataset(
-        {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", np.where(z <= h, u, np.nan)), "h": h},
+        {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", u), "h": h,
+         "phi_s_samples": (("sample", "z"), per_sample), "z_com": ("sample", sp["z_com"]),
+         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "n_large": sp["n_large"]},
         coords={"z": z},
-        attrs={"base_top": z_base, "c": c, "n_samples": len(samples), "steady_at": state.get("steady_at"),
-               "wall_seconds": state["wall"], "n_atoms": state["n_atoms"]},
+        attrs={"base_top": sp["base_top"], "c": c, "n_samples": len(profs), "steady_at": state.get("steady_at"),
+               "wall_seconds": state["wall"], "n_atoms": state["n_atoms"], "t_c": sp["scene"].contact.t_c,
+               "name": sp["scene"].name},
     )
 
 
@@ -113,11 +150,32 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
             out[k, : len(v)] = v
         return out
 
+    n_samp = max(p.sizes["sample"] for p in profs)
+
+    def stack_samples(var: str) -> np.ndarray:
+        with_z = "z" in profs[0][var].dims
+        out = np.full((len(profs), n_samp) + ((nz,) if with_z else ()), np.nan)
+        for k, j in enumerate(order):
+            v = profs[j][var].values
+            if with_z:
+                out[k, : v.shape[0], : v.shape[1]] = v
+            else:
+                out[k, : len(v)] = v
+        return out
+
+    def per_run(var: str) -> np.ndarray:
+        return np.array([float(profs[j][var]) for j in order])
+
     phibar = np.array([scenes[j].particles.phibar for j in order])
     launch = [infos[j][2]["launches"][-1] for j in order]
     ds = xr.Dataset(
         {"phi_s": (("phibar", "z"), stack("phi_s")), "Phi": (("phibar", "z"), stack("Phi")),
-         "u": (("phibar", "z"), stack("u")), "h": ("phibar", np.array([float(profs[j]["h"]) for j in order]))},
+         "u": (("phibar", "z"), stack("u")), "h": ("phibar", per_run("h")),
+         "phi_s_samples": (("phibar", "sample", "z"), stack_samples("phi_s_samples")),
+         "z_com": (("phibar", "sample"), stack_samples("z_com")),
+         "t_sample": (("phibar", "sample"), stack_samples("t_sample")),
+         "bulk_Phi": ("phibar", per_run("bulk_Phi")), "slip": ("phibar", per_run("slip")),
+         "n_large": ("phibar", per_run("n_large"))},
         coords={"phibar": phibar, "z": z},
         attrs={
             "R": R, "theta": theta, "c": 0.8 * R if c is None else c, "base_offset": 1.5 * R,
@@ -418,8 +476,14 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     says so (default: the new run reached a steady state, ``steady_detected_at`` not null), else the archived
     run is kept.  Both must share R, theta, tier and the coarse-graining width.  Returns the merged dataset and a
     log line per phibar decided."""
+    def differ(x, y) -> bool:
+        try:
+            return abs(float(x) - float(y)) > 1e-9 * max(1.0, abs(float(x)))
+        except (TypeError, ValueError):
+            return x != y
+
     for a in ("R", "theta", "tier", "c"):
-        if a in old.attrs and a in new.attrs and old.attrs[a] != new.attrs[a]:
+        if a in old.attrs and a in new.attrs and differ(old.attrs[a], new.attrs[a]):
             raise ValueError(f"cannot merge series with different {a}: {old.attrs[a]!r} and {new.attrs[a]!r}")
     runs_old, runs_new = _per_run(old), _per_run(new)
     if replace_if is None:
@@ -438,15 +502,20 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     nz = max(old.sizes["z"], new.sizes["z"])
     z = np.arange(nz) * DZ
     out_vars = {}
-    for var in new.data_vars:
-        dims = new[var].dims
-        if "z" in dims:
-            arr = np.full((len(phibar), nz) + new[var].shape[2:], np.nan)
-            for k, pb in enumerate(phibar):
-                src = take[pb][0][var].sel(phibar=pb).values
-                arr[k, : src.shape[0]] = src
-        else:
-            arr = np.array([take[pb][0][var].sel(phibar=pb).values for pb in phibar])
+    for var in dict.fromkeys([*old.data_vars, *new.data_vars]):
+        src_ds = new if var in new.data_vars else old
+        dims = src_ds[var].dims
+        if dims[0] != "phibar":
+            raise ValueError(f"variable {var!r} of a series must have phibar first, has {dims}")
+        size = {d: max(ds.sizes.get(d, 0) for ds in (old, new)) for d in dims[1:]}
+        size["z"] = nz if "z" in dims else 0
+        arr = np.full((len(phibar),) + tuple(size[d] for d in dims[1:]), np.nan)
+        for k, pb in enumerate(phibar):
+            ds_pb = take[pb][0]
+            if var not in ds_pb.data_vars:
+                continue  # e.g. per-sample data of a run archived before they were kept
+            v = np.asarray(ds_pb[var].sel(phibar=pb).values, float)
+            arr[(k,) + tuple(slice(0, n) for n in v.shape)] = v
         out_vars[var] = (dims, arr)
     coords = {"phibar": phibar, "z": z} | {c: new[c].values for c in new.coords if c not in ("phibar", "z")}
     attrs = dict(new.attrs)
@@ -460,3 +529,23 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     if "lammps_version" in old.attrs and old.attrs["lammps_version"] != new.attrs.get("lammps_version"):
         attrs["lammps_version"] = json.dumps(sorted({old.attrs["lammps_version"], new.attrs.get("lammps_version")}))
     return xr.Dataset(out_vars, coords=coords, attrs=attrs), log
+
+
+def run_summary(run_dir: Path, c: float | None = None) -> dict:
+    """One finished chute run as the steady-state tests see it (from :func:`chute_profile`): per-sample phi^s(z),
+    the large grains' centre of mass per sample, the flow quality and the run's cost."""
+    p = chute_profile(Path(run_dir), c)
+    out = {k: p[k].values for k in ("z", "phi_s", "phi_s_samples", "z_com", "t_sample")}
+    out |= {k: float(p[k]) for k in ("h", "bulk_Phi", "slip", "n_large")}
+    return out | {k: p.attrs[k] for k in ("name", "wall_seconds", "n_atoms", "t_c", "steady_at")}
+
+
+def compare_runs(a: dict, b: dict) -> dict:
+    """Two run summaries (:func:`run_summary`) on their common z grid: |delta bulk Phi| and the agreement of their
+    time-averaged phi^s against the sampling noise (bidiseg.steadiness.agreement)."""
+    from .. import steadiness
+
+    n = min(len(a["z"]), len(b["z"]))
+    ag = steadiness.agreement(a["phi_s_samples"][:, :n], b["phi_s_samples"][:, :n])
+    return {"delta_bulk_Phi": abs(a["bulk_Phi"] - b["bulk_Phi"]), "max_abs_delta_phi_s": ag.max_abs_diff,
+            "rms_delta_phi_s": ag.rms_diff, "noise": ag.noise, "chi": ag.chi, "agree": ag.agree}

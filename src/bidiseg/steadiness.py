@@ -1,0 +1,134 @@
+"""Is a DEM run steady, and do two runs agree?  One criterion, applied to every run alike (§2.1, Appendix B).
+
+A run's steady window holds ``n`` sampled profiles phi^s_k(z) and the large grains' centre-of-mass history
+z_l(t).  It passes the **segregation-rate test** (:func:`rate_test`) when, over that window,
+
+* the drift of z_l (least-squares slope x window length) is within ``k`` standard errors of zero, the error
+  taken from block means (``n_blocks`` blocks, so correlated samples are not counted as independent), and
+* the first and second halves of the sampled profiles agree within their sampling noise (:func:`agreement`).
+
+Two runs (the two initial conditions of §2.1, or two contact times) **agree** when
+chi = sqrt(mean_z[(mean_a - mean_b)^2 / (se_a^2 + se_b^2)]) <= k, with se the standard error of each time average
+(sample standard deviation / sqrt(n)).  :func:`certificate` combines both into the record stored per phibar.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: how many standard errors count as "within the noise"
+K_SIGMA = 2.0
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """Two time-averaged profiles against their sampling noise (over the z where both are defined)."""
+
+    max_abs_diff: float  # max_z |mean_a - mean_b|
+    rms_diff: float
+    noise: float  # rms_z of the standard error of the difference
+    chi: float  # rms_z of diff / its standard error
+    n_z: int
+    agree: bool
+
+
+def time_average(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error over axis 0 of ``samples`` (n_samples, n_z); NaN where fewer than 2 samples."""
+    s = np.asarray(samples, float)
+    if s.ndim != 2 or s.shape[0] < 2:
+        raise ValueError(f"samples must be (n_samples >= 2, n_z), got shape {s.shape}")
+    n = np.sum(np.isfinite(s), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n > 0, np.nansum(s, axis=0) / np.maximum(n, 1), np.nan)
+        var = np.where(n > 1, np.nansum((s - mean) ** 2, axis=0) / np.maximum(n - 1, 1), np.nan)
+        se = np.sqrt(var / np.maximum(n, 1))
+    return mean, np.where(n > 1, se, np.nan)
+
+
+def agreement(samples_a: np.ndarray, samples_b: np.ndarray, k: float = K_SIGMA, floor: float = 1e-3) -> Agreement:
+    """Do the time averages of two sets of samples on one z grid agree within their sampling noise?
+
+    ``floor`` bounds each standard error below (a pure-phase region has zero spread), in units of phi^s."""
+    ma, sa = time_average(samples_a)
+    mb, sb = time_average(samples_b)
+    if ma.shape != mb.shape:
+        raise ValueError(f"profiles on different grids: {ma.shape} and {mb.shape}")
+    ok = np.isfinite(ma) & np.isfinite(mb) & np.isfinite(sa) & np.isfinite(sb)
+    if not ok.any():
+        raise ValueError("the two sets of profiles share no defined point")
+    d = (ma - mb)[ok]
+    se = np.sqrt(np.maximum(sa[ok], floor) ** 2 + np.maximum(sb[ok], floor) ** 2)
+    chi = float(np.sqrt(np.mean((d / se) ** 2)))
+    return Agreement(float(np.max(np.abs(d))), float(np.sqrt(np.mean(d**2))), float(np.sqrt(np.mean(se**2))), chi,
+                     int(ok.sum()), chi <= k)
+
+
+@dataclass(frozen=True)
+class RateTest:
+    """The segregation-rate test of one run's steady window."""
+
+    com_drift: float  # least-squares change of the large grains' centre of mass over the window, d^s
+    com_noise: float  # its standard error (from block means)
+    halves: Agreement  # first against second half of the sampled profiles
+    steady: bool
+
+
+def com_drift(t: np.ndarray, z: np.ndarray, n_blocks: int = 4) -> tuple[float, float]:
+    """Change of z over the window from a straight-line fit, and its standard error from ``n_blocks`` block means
+    (a fit through the block means; at least 3 blocks)."""
+    t, z = np.asarray(t, float), np.asarray(z, float)
+    if t.shape != z.shape or t.ndim != 1:
+        raise ValueError("t and z must be 1-d arrays of one length")
+    if n_blocks < 3 or len(t) < 2 * n_blocks:
+        raise ValueError(f"need >= {2 * max(n_blocks, 3)} points for {n_blocks} blocks, got {len(t)}")
+    T = t[-1] - t[0]
+    blocks = np.array_split(np.arange(len(t)), n_blocks)
+    tb = np.array([t[b].mean() for b in blocks])
+    zb = np.array([z[b].mean() for b in blocks])
+    A = np.column_stack([np.ones_like(tb), tb - tb.mean()])
+    coef, res, *_ = np.linalg.lstsq(A, zb, rcond=None)
+    dof = n_blocks - 2
+    s2 = float(res[0]) / dof if res.size else float(np.sum((zb - A @ coef) ** 2)) / dof
+    se_slope = np.sqrt(s2 / np.sum((tb - tb.mean()) ** 2))
+    return float(coef[1] * T), float(se_slope * T)
+
+
+def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA,
+              n_blocks: int = 4) -> RateTest:
+    """Segregation-rate test of one run: centre-of-mass drift and first-vs-second-half profiles, each within
+    ``k`` standard errors."""
+    s = np.asarray(samples, float)
+    if s.shape[0] < 4:
+        raise ValueError(f"the rate test needs >= 4 sampled profiles, got {s.shape[0]}")
+    half = s.shape[0] // 2
+    halves = agreement(s[:half], s[half:], k)
+    drift, noise = com_drift(t_com, z_com, n_blocks)
+    return RateTest(drift, noise, halves, bool(abs(drift) <= k * noise and halves.agree))
+
+
+def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: float = K_SIGMA) -> dict:
+    """The steady certificate of one phibar from its runs by initial condition:
+    ``{ic: (samples, t_com, z_com)}``.  Certified when every run passes :func:`rate_test` and (with two
+    initial conditions) their time averages agree (:func:`agreement`).  JSON-ready."""
+    if not runs:
+        raise ValueError("no runs to certify")
+    tests = {ic: rate_test(*r, k=k) for ic, r in runs.items()}
+    out: dict = {"initial_conditions": sorted(runs), "k_sigma": k,
+                 "rate_tests": {ic: _json(asdict(rt)) for ic, rt in tests.items()}}
+    ok = all(rt.steady for rt in tests.values())
+    if len(runs) >= 2:
+        a, b = sorted(runs)[:2]
+        ag = agreement(runs[a][0], runs[b][0], k)
+        out.update(max_abs_delta_phi_s=ag.max_abs_diff, noise=ag.noise, chi=ag.chi)
+        ok = ok and ag.agree
+    else:
+        out["reason"] = "one initial condition only: independence from the start not shown"
+        ok = False
+    out["certified"] = bool(ok)
+    return out
+
+
+def _json(d: dict) -> dict:
+    return {k: (_json(v) if isinstance(v, dict) else (bool(v) if isinstance(v, np.bool_) else v)) for k, v in d.items()}

@@ -1,0 +1,67 @@
+"""The steady-state gate and the agreement test discriminate: they pass stationary noise and reject a drift or
+an offset larger than the noise (the nulls they must reject)."""
+
+import numpy as np
+import pytest
+
+from bidiseg import steadiness
+from bidiseg.dem import products
+
+rng = np.random.default_rng(3)
+Z = np.linspace(0, 1, 200)
+PROFILE = 0.5 + 0.3 * np.cos(np.pi * Z)
+
+
+def samples(n=10, noise=0.02, offset=0.0, drift=0.0):
+    k = np.arange(n)[:, None]
+    return PROFILE + offset + drift * k / (n - 1) + noise * rng.standard_normal((n, len(Z)))
+
+
+def test_same_process_agrees_and_an_offset_of_several_sigma_does_not():
+    assert steadiness.agreement(samples(), samples()).agree
+    se = 0.02 / np.sqrt(10) * np.sqrt(2)
+    off = steadiness.agreement(samples(), samples(offset=4 * se))
+    assert not off.agree and off.max_abs_diff > 3 * se
+    # and the chi of same-process pairs is about 1
+    chis = [steadiness.agreement(samples(), samples()).chi for _ in range(20)]
+    assert 0.8 < np.mean(chis) < 1.2
+
+
+def test_rate_test_passes_a_stationary_run_and_rejects_a_drifting_one():
+    t = np.arange(10) * 100.0
+    flat = 20 + 0.3 * rng.standard_normal(10)
+    assert steadiness.rate_test(samples(), t, flat).steady
+    rising = flat + 0.01 * t  # 9 d^s over the window
+    r = steadiness.rate_test(samples(), t, rising)
+    assert not r.steady and r.com_drift == pytest.approx(9.0, abs=1.5)
+    # a profile that keeps changing fails through the halves even with a flat centre of mass
+    assert not steadiness.rate_test(samples(drift=0.1), t, flat).steady
+
+
+def test_certificate_needs_two_starts_that_agree():
+    t = np.arange(10) * 100.0
+    com = 20 + 0.3 * rng.standard_normal(10)
+    one = steadiness.certificate({"small_on_top": (samples(), t, com)})
+    assert not one["certified"] and "one initial condition" in one["reason"]
+    two = steadiness.certificate({"small_on_top": (samples(), t, com), "large_on_top": (samples(), t, com)})
+    assert two["certified"] and two["initial_conditions"] == ["large_on_top", "small_on_top"]
+    apart = steadiness.certificate({"small_on_top": (samples(), t, com), "large_on_top": (samples(offset=0.1), t, com)})
+    assert not apart["certified"] and apart["max_abs_delta_phi_s"] > 0.05
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError, match="n_samples"):
+        steadiness.time_average(np.zeros((1, 5)))
+    with pytest.raises(ValueError, match="grids"):
+        steadiness.agreement(np.zeros((3, 5)), np.zeros((3, 6)))
+    with pytest.raises(ValueError, match="points"):
+        steadiness.com_drift(np.arange(5.0), np.arange(5.0))
+
+
+def test_flow_quality_on_a_bagnold_profile():
+    z = np.linspace(0, 100, 1001)
+    u = 1 - (1 - z / 100) ** 1.5
+    q = products.flow_quality(z, np.full_like(z, 0.58), u, 100.0)
+    assert q["bulk_Phi"] == pytest.approx(0.58) and q["slip"] == pytest.approx(0.0, abs=1e-12)
+    q2 = products.flow_quality(z, np.full_like(z, 0.58), u + 0.1, 100.0)
+    assert q2["slip"] == pytest.approx(0.1 / (1 - 0.05**1.5 + 0.1))
