@@ -27,6 +27,12 @@ def test_same_process_agrees_and_an_offset_of_several_sigma_does_not():
     assert 0.8 < np.mean(chis) < 1.2
 
 
+def test_the_gate_rarely_rejects_stationary_runs():
+    t = np.arange(10) * 100.0
+    passed = [steadiness.rate_test(samples(), t, 20 + 0.3 * rng.standard_normal(10)).steady for _ in range(200)]
+    assert np.mean(passed) > 0.95
+
+
 def test_rate_test_passes_a_stationary_run_and_rejects_a_drifting_one():
     t = np.arange(10) * 100.0
     flat = 20 + 0.3 * rng.standard_normal(10)
@@ -55,7 +61,7 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="grids"):
         steadiness.agreement(np.zeros((3, 5)), np.zeros((3, 6)))
     with pytest.raises(ValueError, match="points"):
-        steadiness.com_drift(np.arange(5.0), np.arange(5.0))
+        steadiness.com_drift(np.arange(3.0), np.arange(3.0))
 
 
 def test_flow_quality_on_a_bagnold_profile():

@@ -59,6 +59,21 @@ def _archive(a: argparse.Namespace) -> int:
     return 0
 
 
+def _claims(a: argparse.Namespace) -> int:
+    from . import claims
+
+    verdicts = claims.evaluate(a.tier)
+    if a.json:
+        print(json.dumps([v.to_json() for v in verdicts], indent=1))
+        return 0
+    for v in verdicts:
+        print(f"{v.status:15s} {v.id:40s} {json.dumps(v.measured)[:80]}")
+        if v.reason:
+            print(f"{'':15s}   {v.reason[:150]}")
+    print(f"tier {a.tier}: " + ", ".join(f"{n} {s}" for s, n in claims.counts(verdicts).items()))
+    return 0
+
+
 def _data(a: argparse.Namespace) -> int:
     from . import data
 
@@ -112,6 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     ar.add_argument("--tier", default="mini")
     ar.add_argument("--runs", default="runs")
     ar.set_defaults(func=_archive)
+    cl = sub.add_parser("claims", help="the claims ledger: a verdict on each claim of the paper from one tier's data")
+    cl.add_argument("--tier", default="mini", help="whose data to judge (default: mini, the shipped archive)")
+    cl.add_argument("--json", action="store_true", help="a JSON list of verdicts (id, figure, claim, status, ...)")
+    cl.set_defaults(func=_claims)
     d = sub.add_parser("data", help="the data archive: list, fetch NAME, verify, export NAME --to FILE")
     d.add_argument("action", choices=["list", "fetch", "verify", "export"])
     d.add_argument("name", nargs="?")

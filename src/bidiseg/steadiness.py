@@ -3,8 +3,8 @@
 A run's steady window holds ``n`` sampled profiles phi^s_k(z) and the large grains' centre-of-mass history
 z_l(t).  It passes the **segregation-rate test** (:func:`rate_test`) when, over that window,
 
-* the drift of z_l (least-squares slope x window length) is within ``k`` standard errors of zero, the error
-  taken from block means (``n_blocks`` blocks, so correlated samples are not counted as independent), and
+* the drift of z_l (least-squares slope x window length) is inside its two-sided 99 % Student-t interval around
+  zero (so a gate over 9 stationary runs rejects one of them by chance about 9 % of the time), and
 * the first and second halves of the sampled profiles agree within their sampling noise (:func:`agreement`).
 
 Two runs (the two initial conditions of §2.1, or two contact times) **agree** when
@@ -75,37 +75,35 @@ class RateTest:
     steady: bool
 
 
-def com_drift(t: np.ndarray, z: np.ndarray, n_blocks: int = 4) -> tuple[float, float]:
-    """Change of z over the window from a straight-line fit, and its standard error from ``n_blocks`` block means
-    (a fit through the block means; at least 3 blocks)."""
+def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
+    """Change of z over the window from a least-squares line, its standard error (from the residuals), and the
+    two-sided 99 % Student-t critical value for n - 2 degrees of freedom (samples 100 time units apart, Appendix B,
+    are taken as independent)."""
+    from scipy import stats
+
     t, z = np.asarray(t, float), np.asarray(z, float)
     if t.shape != z.shape or t.ndim != 1:
         raise ValueError("t and z must be 1-d arrays of one length")
-    if n_blocks < 3 or len(t) < 2 * n_blocks:
-        raise ValueError(f"need >= {2 * max(n_blocks, 3)} points for {n_blocks} blocks, got {len(t)}")
+    if len(t) < 4:
+        raise ValueError(f"need >= 4 points for a drift and its error, got {len(t)}")
     T = t[-1] - t[0]
-    blocks = np.array_split(np.arange(len(t)), n_blocks)
-    tb = np.array([t[b].mean() for b in blocks])
-    zb = np.array([z[b].mean() for b in blocks])
-    A = np.column_stack([np.ones_like(tb), tb - tb.mean()])
-    coef, res, *_ = np.linalg.lstsq(A, zb, rcond=None)
-    dof = n_blocks - 2
-    s2 = float(res[0]) / dof if res.size else float(np.sum((zb - A @ coef) ** 2)) / dof
-    se_slope = np.sqrt(s2 / np.sum((tb - tb.mean()) ** 2))
-    return float(coef[1] * T), float(se_slope * T)
+    tc = t - t.mean()
+    slope = float(np.sum(tc * (z - z.mean())) / np.sum(tc**2))
+    resid = z - z.mean() - slope * tc
+    se = float(np.sqrt(np.sum(resid**2) / (len(t) - 2) / np.sum(tc**2)))
+    return slope * T, se * T, float(stats.t.ppf(0.995, len(t) - 2))
 
 
-def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA,
-              n_blocks: int = 4) -> RateTest:
-    """Segregation-rate test of one run: centre-of-mass drift and first-vs-second-half profiles, each within
-    ``k`` standard errors."""
+def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA) -> RateTest:
+    """Segregation-rate test of one run: the centre-of-mass drift within its 99 % interval of zero, and the first
+    and second halves of the sampled profiles agreeing within ``k`` standard errors."""
     s = np.asarray(samples, float)
     if s.shape[0] < 4:
         raise ValueError(f"the rate test needs >= 4 sampled profiles, got {s.shape[0]}")
     half = s.shape[0] // 2
     halves = agreement(s[:half], s[half:], k)
-    drift, noise = com_drift(t_com, z_com, n_blocks)
-    return RateTest(drift, noise, halves, bool(abs(drift) <= k * noise and halves.agree))
+    drift, noise, crit = com_drift(t_com, z_com)
+    return RateTest(drift, noise, halves, bool(abs(drift) <= crit * noise and halves.agree))
 
 
 def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: float = K_SIGMA) -> dict:
