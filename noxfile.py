@@ -11,14 +11,16 @@ import shutil
 
 import nox
 
-nox.options.default_venv_backend = "uv"
+# uv when it is installed (fast), else the standard library's venv with pip: a plain `pip install nox` suffices
+nox.options.default_venv_backend = "uv|venv"
 nox.options.sessions = ["tests"]
 PY = "3.11"
 
 
 def _install(session: nox.Session) -> None:
     session.install("--require-hashes", "-r", "environment.lock")
-    session.install("--no-deps", "--no-build-isolation", "--reinstall-package", "bidiseg", ".")
+    again = ["--reinstall-package", "bidiseg"] if session.venv_backend == "uv" else ["--force-reinstall"]
+    session.install("--no-deps", "--no-build-isolation", *again, ".")
 
 
 @nox.session(python=PY)

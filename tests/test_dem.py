@@ -42,7 +42,9 @@ def test_decks_hold_only_the_effects_a_scene_calls_for():
 
 def test_catalogue_holds_table2_and_the_lees_edwards_runs():
     cat = catalogue.catalogue("paper")
-    assert len([n for n in cat if n.startswith("chute")]) == 46  # Table 2 (Appendix A)
+    # Table 2 (Appendix A: 46 distinct runs) plus R = 4, 5, 7 at phibar = 0.7, which figure 3 shows
+    assert len([n for n in cat if n.startswith("chute")]) == 46 + 3
+    assert {f"chute_R{R}_phi0.7_th25" for R in (4, 5, 7)} <= set(cat)
     assert {n for n in cat if n.startswith("shear")} == {f"shear_R6_Phi{p:g}" for p in (0.54, 0.57, 0.6, 0.63)}
     sc = cat["chute_R6_phi0.4_th25"]
     assert sc.outputs.spacetime and sc.contact.t_c == 0.005 and sc.particles.mass_per_area == 60

@@ -145,3 +145,40 @@ def test_an_unregistered_file_is_never_read(tmp_path):
     (tmp_path / "registry.txt").write_text("")
     with pytest.raises(data.HashMismatchError, match="cannot be verified"):
         data.load("profiles", root=tmp_path, R=3, theta=25, tier="smoke")
+
+
+# --- the command line: mistakes are one-line messages with exit status 2 -------------------------------------
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["plan", "fig99"], "unknown figure"),
+    (["regenerate", "chute_R3_phi0.5_th25", "--ranks", "0"], "must be >= 1"),
+    (["regenerate", "chute_R3_phi0.5_th25", "--threads", "-2"], "must be >= 1"),
+    (["plan", "fig02", "--tier", "bogus"], "invalid choice"),
+    (["data", "export", "profiles", "--to", "out.txt"], "must be a FILE"),
+])
+def test_cli_mistakes_are_one_line_errors(argv, msg, capsys):
+    from bidiseg import cli
+
+    try:
+        rc = cli.main(argv)
+    except SystemExit as e:  # argparse's own errors
+        rc = e.code
+    err = capsys.readouterr().err
+    assert rc == 2 and msg in err and "Traceback" not in err, err
+
+
+def test_tier_names_of_the_cli_are_the_catalogues():
+    from bidiseg import cli
+
+    assert set(cli.TIER_NAMES) == set(catalogue.TIERS)
+
+
+def test_export_csv_is_a_table(tmp_path):
+    from bidiseg import cli
+
+    out = tmp_path / "p.csv"
+    assert cli.main(["data", "export", "profiles", "--select", '{"R": 6, "theta": 25, "tier": "mini"}',
+                     "--to", str(out)]) == 0
+    head = out.read_text().splitlines()[0].split(",")
+    assert {"phibar", "z", "phi_s", "Phi", "u"} <= set(head) and not list(tmp_path.glob(".*tmp"))

@@ -139,3 +139,19 @@ def test_paper_claims_r3_large_on_top_r6_flips():
     # R = 6 at phibar = 0.6: cubic (phi_n = 0.597 < 0.6) puts small on top, quintic (B2 = 0.632 > 0.6) large
     assert steady.profile(model.CubicFlux(**R6), 0.6, np.array([H]), H)[0] == 1.0
     assert steady.profile(model.QuinticFlux(**paper.TABLE1[(6, "quintic")]), 0.6, np.array([H]), H)[0] == 0.0
+
+
+def test_solver_cache_is_bounded_and_changes_no_result():
+    import numpy as np
+
+    from bidiseg import model, paper, steady
+
+    z = np.linspace(0, 100, 51)
+    f = model.flux_from_params("cubic", paper.TABLE1[(6, "cubic")])
+    steady._SOLVERS.clear()
+    cold = steady.Solver(f, 0.04).solve(0.3, 100.0).phi(z)
+    assert np.array_equal(steady.profile(f, 0.3, z, 100.0), cold) and len(steady._SOLVERS) == 1
+    assert np.array_equal(steady.profile(f, 0.3, z, 100.0), cold) and len(steady._SOLVERS) == 1
+    for k in range(steady.SOLVER_CACHE_SIZE + 5):
+        steady.profile(model.CubicFlux(A=0.3, phi_n=0.5 + k * 1e-3), 0.3, z, 100.0)
+    assert len(steady._SOLVERS) == steady.SOLVER_CACHE_SIZE

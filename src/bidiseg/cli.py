@@ -7,6 +7,20 @@ import json
 import sys
 from pathlib import Path
 
+#: the fidelity tiers (bidiseg.dem.catalogue.TIERS), listed here so that `--help` needs no LAMMPS import
+TIER_NAMES = ("smoke", "mini", "midi", "laptop", "paper", "deep")
+
+
+class UserError(Exception):
+    """A mistake in the command line: printed as one line, exit status 2."""
+
+
+def _positive(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
 
 def _regenerate(a: argparse.Namespace) -> int:
     from .dem.catalogue import catalogue
@@ -91,12 +105,25 @@ def _data(a: argparse.Namespace) -> int:
     elif a.action == "fetch":
         print(data.zenodo.fetch(a.name))
     elif a.action == "export":
+        if not a.name or not a.to:
+            raise UserError("data export needs NAME and --to FILE.csv|FILE.nc")
+        to = Path(a.to)
+        if to.suffix not in (".csv", ".nc") or to.is_dir():
+            raise UserError(f"--to must be a FILE ending in .csv or .nc, got {a.to!r}")
         sel = json.loads(a.select) if a.select else {}
         ds = data.load(a.name, **sel)
-        tmp = Path(a.to).with_suffix(".tmp")
-        ds.to_netcdf(tmp, engine="h5netcdf")
-        tmp.replace(a.to)
-        print(a.to)
+        tmp = to.with_name(f".{to.name}.tmp")
+        try:
+            if to.suffix == ".csv":  # a tidy table: one row per coordinate tuple of the (phibar, z) variables
+                keep = [v for v in ds.data_vars if set(ds[v].dims) <= {"phibar", "z", "t", "r", "state"}
+                        and ds[v].ndim == max(ds[w].ndim for w in ds.data_vars if "sample" not in ds[w].dims)]
+                ds[keep].to_dataframe().reset_index().to_csv(tmp, index=False)
+            else:
+                ds.to_netcdf(tmp, engine="h5netcdf")
+            tmp.replace(to)
+        finally:
+            tmp.unlink(missing_ok=True)
+        print(to)
     return 0
 
 
@@ -105,30 +132,30 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("regenerate", help="run a DEM scene with LAMMPS (resumes an interrupted run)")
     r.add_argument("scene")
-    r.add_argument("--tier", default="laptop")
-    r.add_argument("--ranks", type=int, default=1)
-    r.add_argument("--threads", type=int, default=1)
-    r.add_argument("--root", default="runs")
-    r.add_argument("--max-seconds", type=float, default=None)
+    r.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
+    r.add_argument("--ranks", type=_positive, default=1, help="MPI ranks (>= 1)")
+    r.add_argument("--threads", type=_positive, default=1, help="OpenMP threads per rank (>= 1)")
+    r.add_argument("--root", default="runs", help="directory holding the run directories (default: runs)")
+    r.add_argument("--max-seconds", type=float, default=None, help="stop after this wall time (resume later)")
     r.add_argument("--products", action="store_true", help="coarse-grain the finished run into data/ datasets")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_regenerate)
     s = sub.add_parser("scenes", help="list the scene catalogue of a tier")
-    s.add_argument("--tier", default="laptop")
+    s.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
     s.set_defaults(func=_scenes)
     for name, fn, hlp in (("plan", _plan, "what a figure needs, what exists, what it would cost"),
                           ("build", _build, "run exactly the missing pieces for these figures")):
         p = sub.add_parser(name, help=hlp)
-        p.add_argument("figs", nargs="+")
-        p.add_argument("--tier", default="mini")
-        p.add_argument("--runs", default="runs")
+        p.add_argument("figs", nargs="+", help="book pages, e.g. fig02 fig15")
+        p.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
+        p.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
         p.set_defaults(func=fn)
     ar = sub.add_parser("archive", help="store every finished profile series into data/ (with provenance)")
-    ar.add_argument("--tier", default="mini")
-    ar.add_argument("--runs", default="runs")
+    ar.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
+    ar.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
     ar.set_defaults(func=_archive)
     cl = sub.add_parser("claims", help="the claims ledger: a verdict on each claim of the paper from one tier's data")
-    cl.add_argument("--tier", default="mini", help="whose data to judge (default: mini, the shipped archive)")
+    cl.add_argument("--tier", default="mini", choices=TIER_NAMES, help="whose data to judge (default: mini, the shipped archive)")
     cl.add_argument("--json", action="store_true", help="a JSON list of verdicts (id, figure, claim, status, ...)")
     cl.set_defaults(func=_claims)
     d = sub.add_parser("data", help="the data archive: list, fetch NAME, verify, export NAME --to FILE")
@@ -138,7 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--select", help='selectors as JSON, e.g. \'{"R": 6, "theta": 25, "tier": "mini"}\'')
     d.set_defaults(func=_data)
     a = ap.parse_args(argv)
-    return a.func(a)
+    try:
+        return a.func(a)
+    except (UserError, KeyError, LookupError, ValueError, ConnectionError) as err:
+        msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
+        print(f"bidiseg {a.cmd}: error: {str(msg).splitlines()[0] if msg else type(err).__name__}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

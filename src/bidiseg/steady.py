@@ -28,6 +28,7 @@ The paper's shooting method (4.13–4.15) is in :mod:`bidiseg.shooting`, used as
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -568,9 +569,28 @@ class Solver:
         return out
 
 
+#: solvers built by :func:`solve`, by (flux, D0), least recently used dropped beyond SOLVER_CACHE_SIZE
+_SOLVERS: OrderedDict = OrderedDict()
+SOLVER_CACHE_SIZE = 64
+
+
+def _solver(f: Flux, D0: float) -> Solver:
+    """A cached :class:`Solver` for ``f`` and ``D0``: a loop of :func:`profile` calls builds its table once."""
+    key = (type(f).__name__, float(f.K), tuple(complex(r) for r in np.asarray(f.roots).ravel()), float(D0))
+    hit = _SOLVERS.get(key)
+    if hit is None:
+        hit = _SOLVERS[key] = Solver(f, D0)
+        while len(_SOLVERS) > SOLVER_CACHE_SIZE:
+            _SOLVERS.popitem(last=False)
+    else:
+        _SOLVERS.move_to_end(key)
+    return hit
+
+
 def solve(f: Flux, phibar: float, h: float = 1.0, D0: float = 0.04) -> SteadySolution:
-    """The steady solution of (5.15) with mean (4.11); see :class:`SteadySolution`."""
-    return Solver(f, D0).solve(phibar, h)
+    """The steady solution of (5.15) with mean (4.11); see :class:`SteadySolution`.  Solvers are cached by
+    (flux, D0) (at most ``SOLVER_CACHE_SIZE``)."""
+    return _solver(f, D0).solve(phibar, h)
 
 
 def profile(f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = 0.04) -> NDArray[np.float64]:

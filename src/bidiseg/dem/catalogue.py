@@ -29,11 +29,19 @@ TIERS: dict[str, dict] = {
     "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
               "steady": S.Steady(window=100.0, t_min=400.0, t_max=5000.0), "samples": (10, 100.0)},
     # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
-    # conditions; t_c from the convergence pair (tc_pair), 0.02 until measured
-    "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.02, "settle": 80.0, "u0": 50.0,
+    # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off until the convergence pair decides
+    "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
              "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
 }
+
+#: measured throughput of the deep tier's first run (t_c pair at R = 6, phibar = 0.5, 13,155 grains, 2026-12-14, a
+#: second deep run on the other core): 0.9-1.4 M atom-steps/s per run; LAMMPS' own timer over 2000 steps of the
+#: flow: 1.36 M alone, neighbour lists 44 % of the time (rebuilt every 4 steps in a fast, 100 d^s deep flow)
+DEEP_THROUGHPUT = 1.0e6
+
+#: the deep tier's priority runs (issue 13): either side of phi_n at both size ratios, each from both starts
+DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
 
 #: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains
 DEEP_BOXES = ((3, 2), (4, 2), (3, 3), (4, 3), (4, 4), (5, 4), (6, 4), (6, 5), (8, 5), (8, 6), (10, 6))
