@@ -182,3 +182,13 @@ def test_export_csv_is_a_table(tmp_path):
                      "--to", str(out)]) == 0
     head = out.read_text().splitlines()[0].split(",")
     assert {"phibar", "z", "phi_s", "Phi", "u"} <= set(head) and not list(tmp_path.glob(".*tmp"))
+
+
+def test_a_long_box_entry_is_found_only_when_asked_for(tmp_path):
+    ds = _series([0.3], [1.0], 0.5)
+    data.save(ds, "profiles", "smoke/a.nc", {"R": 3, "theta": 25, "tier": "smoke"}, tmp_path)
+    data.save(ds.assign_attrs(title="long"), "profiles", "smoke/b.nc", {"R": 3, "theta": 25, "tier": "smoke", "long": 1},
+              tmp_path)
+    reg = data.Registry(tmp_path)
+    assert [e["file"] for e in reg.find("profiles", {"R": 3, "tier": "smoke"})] == ["smoke/a.nc"]
+    assert [e["file"] for e in reg.find("profiles", {"R": 3, "long": 1})] == ["smoke/b.nc"]

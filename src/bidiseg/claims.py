@@ -607,9 +607,12 @@ def _steady_layers(ctx, R: int):
 def _range_claim(ctx, R: int) -> Outcome:
     lo_p, hi_p = paper.LAYERING_RANGE[R]
     res, steady, why = _steady_layers(ctx, R)
-    vals = np.concatenate([L.phi_s for pb, L in res.items() if pb in steady]) if steady else np.array([])
+    use = steady or list(res)  # no steady run: every run, for information (ungated)
+    vals = np.concatenate([L.phi_s for pb, L in res.items() if pb in use] or [np.array([])])
     meas = None if not len(vals) else {"min": round(float(vals.min()), 3), "max": round(float(vals.max()), 3)}
-    if not len(vals):
+    if meas and not steady:
+        meas["ungated"] = True
+    if not len(vals) or not steady:
         return Outcome("inconclusive", meas, [lo_p, hi_p], _gate_note(why) or "no layers in the steady runs")
     ok = abs(vals.min() - lo_p) <= 0.05 and abs(vals.max() - hi_p) <= 0.05
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, [lo_p, hi_p],
@@ -629,10 +632,14 @@ claim("fig19.layering_range_R3", "fig19", "layers form for 0.32 < phi^s < 0.76 a
        "spacing)", ("cgscan(R=6, theta=25)", P6))
 def _fig12_spacing(ctx):
     res, steady, why = _steady_layers(ctx, 6)
-    sp = np.concatenate([L.spacing[np.isfinite(L.spacing)] for pb, L in res.items() if pb in steady]) if steady else []
+    use = steady or list(res)
+    sp = np.concatenate([L.spacing[np.isfinite(L.spacing)] for pb, L in res.items() if pb in use] or [np.array([])])
     if not len(sp):
         return Outcome("inconclusive", None, 7.0, _gate_note(why) or "no layered steady run")
     med = float(np.median(sp))
+    if not steady:
+        return Outcome("inconclusive", {"median_spacing": round(med, 2), "n": len(sp), "ungated": True}, 7.0,
+                       _gate_note(why))
     ok = abs(med - 7.0) <= 1.0
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"),
                    {"median_spacing": round(med, 2), "n": len(sp)}, 7.0, _gate_note(why))
@@ -727,7 +734,7 @@ def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
     ds = ctx.profiles(R, 25)
     steady, why = steady_runs(ds)
     pts = []
-    for pb in steady:
+    for pb in steady or [float(p) for p in ds.phibar.values]:  # no steady run: all runs, ungated
         p = ds.phi_s.sel(phibar=pb).values
         f = fitting.extract_flux(ds.z.values, p, float(ds.h.sel(phibar=pb)), D0=paper.D0, dz=1.0)
         keep = np.isfinite(f) & np.isfinite(p)
@@ -738,17 +745,20 @@ def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
 
 @claim("fig16.R6.root_near_0.6", "fig16", "the measured flux changes sign close to phi_n ~ 0.6 at R = 6",
        "sign of the extracted f (6.1) for 0.05 < phi^s < 0.5 and 0.7 < phi^s < 0.95, steady R = 6 runs",
-       "mean f < 0 below and > 0 above (small grains pushed up above phi_n)", "one sign throughout (the R = 3 flux)",
+       "mean f > 0 below (small grains down, as at R = 3) and < 0 above (small grains pushed up)",
+       "one sign throughout (the R = 3 flux)",
        (P6,))
 def _fig16_root(ctx):
     e, why = _extracted(ctx, 6)
     below, above = e[(e[:, 0] > 0.05) & (e[:, 0] < 0.5)], e[(e[:, 0] > 0.7) & (e[:, 0] < 0.95)]
     if len(below) < 3 or len(above) < 3:
-        return Outcome("inconclusive", None, "f < 0 below, > 0 above", _gate_note(why) or "too few points")
+        return Outcome("inconclusive", None, "f > 0 below, < 0 above", _gate_note(why) or "too few points")
     meas = {"mean_f_below": round(float(below[:, 1].mean()), 4), "mean_f_above": round(float(above[:, 1].mean()), 4)}
-    ok = below[:, 1].mean() < 0 < above[:, 1].mean()
+    if why and len(why) == ctx.profiles(6, 25).sizes["phibar"]:
+        meas["ungated"] = True
+    ok = below[:, 1].mean() > 0 > above[:, 1].mean()
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas,
-                   "f < 0 below, > 0 above", _gate_note(why))
+                   "f > 0 below, < 0 above", _gate_note(why))
 
 
 # --- the ledger --------------------------------------------------------------------------------------------------

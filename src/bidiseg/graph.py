@@ -61,10 +61,10 @@ FIGURES: dict[str, list[Need]] = {
     "fig16": [_profiles(3, 25), _profiles(6, 25)],
     "fig17": [_profiles(3, 23), _profiles(3, 27), _profiles(6, 23), _profiles(6, 27)],
     # figures 7-9: the short box (Lx = 8 d^l at mini) and the long one (catalogue.LONG_SHEAR) beside it
-    "fig07": [Need.of("spacetime", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63, Lx=24)],
+    "fig07": [Need.of("spacetime", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63, long=1)],
     "fig08": [Need.of("field2d", R=6, Phi=0.63), Need.of("snapshots", R=6, Phi=0.63), Need.of("spacetime", R=6, Phi=0.63),
-              Need.of("field2d", R=6, Phi=0.63, Lx=24), Need.of("snapshots", R=6, Phi=0.63, Lx=24)],
-    "fig09": [Need.of("rdf", R=6, Phi=0.63), Need.of("rdf", R=6, Phi=0.63, Lx=24)],
+              Need.of("field2d", R=6, Phi=0.63, long=1), Need.of("snapshots", R=6, Phi=0.63, long=1)],
+    "fig09": [Need.of("rdf", R=6, Phi=0.63), Need.of("rdf", R=6, Phi=0.63, long=1)],
     "fig10": [Need.of(d, R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI for d in ("rdf", "spacetime")],
     "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R],
     "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4)],
@@ -100,7 +100,11 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
             raise KeyError(f"no catalogue run {name} for {need.label()}")
         return [cat[name]]
     if need.dataset in ("spacetime", "rdf", "field2d", "snapshots"):
-        name = f"shear_R6_Phi{s['Phi']:g}" + (f"_Lx{s['Lx']:g}" if "Lx" in s else "")
+        name = f"shear_R6_Phi{s['Phi']:g}"
+        if s.get("long"):  # the tier's long box (catalogue.LONG_SHEAR)
+            if tier not in catalogue.LONG_SHEAR:
+                raise KeyError(f"tier {tier!r} has no long Lees-Edwards box (catalogue.LONG_SHEAR)")
+            name = catalogue.long_shear(tier, s["Phi"]).name
         if name not in cat:
             raise KeyError(f"no catalogue run {name} for {need.label()} at tier {tier!r}")
         return [cat[name]]

@@ -57,5 +57,8 @@ FIGURE3_R = (2, 3, 4, 5, 5.2, 5.4, 5.6, 6, 7)
 #: Lees–Edwards runs (§3.2, Appendix A): R = 6, phi_s = 0.5, solids fraction Phi.
 LEES_EDWARDS_PHI = (0.54, 0.57, 0.60, 0.63)
 
+#: Figure 2(b): the dashed line "phi^s = 0.62" separating small- from large-particle surfaces at R = 6
+FIG2_DASHED = 0.62
+
 #: §3.1 layering ranges of local phi_s, by R.
 LAYERING_RANGE = {6: (0.28, 0.86), 3: (0.32, 0.76)}

@@ -14,6 +14,10 @@ import xarray as xr
 
 from .schema import annotate, validate
 
+#: selectors that mark a different kind of run of the same (R, Phi or phibar): an entry carrying one is found only
+#: when it is asked for (the long Lees-Edwards box, a single intruder)
+FLAG_SELECTORS = ("long", "intruder")
+
 
 class HashMismatchError(ValueError):
     """A file's sha256 differs from the registry's."""
@@ -122,7 +126,8 @@ class Registry:
 
     def find(self, name: str, selectors: dict) -> list[dict]:
         def match(e: dict) -> bool:
-            return e["dataset"] == name and all(
+            flags_agree = all(bool(e["selectors"].get(f)) == bool(selectors.get(f)) for f in FLAG_SELECTORS)
+            return e["dataset"] == name and flags_agree and all(
                 _same(e["selectors"].get(k), v) for k, v in selectors.items() if v is not None
             )
 
