@@ -761,6 +761,24 @@ def _fig16_root(ctx):
                    "f > 0 below, < 0 above", _gate_note(why))
 
 
+@claim("fig16.R3.larger_magnitude", "fig16", "the magnitude of the flux is significantly larger for R = 3 than for "
+       "R = 6 (figure 16), indicating weaker segregation at higher size ratios",
+       "mean |f| of the extracted flux (6.1) over 0.1 < phi^s < 0.9 at R = 3 and R = 6 (steady runs)",
+       "mean |f| at R = 3 > at R = 6", "equal magnitudes", (P3, P6))
+def _fig16_magnitude(ctx):
+    e3, why3 = _extracted(ctx, 3)
+    e6, why6 = _extracted(ctx, 6)
+    inner = [e[(e[:, 0] > 0.1) & (e[:, 0] < 0.9), 1] for e in (e3, e6)]
+    if min(len(x) for x in inner) < 3:
+        return Outcome("inconclusive", None, "R = 3 > R = 6", "too few points")
+    m3, m6 = (float(np.mean(np.abs(x))) for x in inner)
+    meas = {"mean_abs_f_R3": round(m3, 4), "mean_abs_f_R6": round(m6, 4)}
+    why = {**{("R3", k): v for k, v in why3.items()}, **{("R6", k): v for k, v in why6.items()}}
+    if why:
+        return Outcome("inconclusive", meas | {"ungated": True}, "R = 3 > R = 6", "runs not gated in at R = 3 or 6")
+    return Outcome("reproduced" if m3 > m6 else "not_reproduced", meas, "R = 3 > R = 6", "")
+
+
 # --- the ledger --------------------------------------------------------------------------------------------------
 
 
