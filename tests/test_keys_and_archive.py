@@ -129,7 +129,7 @@ def _saver(root, k):
 
 
 def test_concurrent_saves_lose_no_entries(tmp_path):
-    ctx = mp.get_context("fork")
+    ctx = mp.get_context("spawn")  # no inherited LAMMPS/MPI state from other tests
     procs = [ctx.Process(target=_saver, args=(tmp_path, k)) for k in range(4)]
     for p in procs:
         p.start()
