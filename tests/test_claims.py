@@ -43,7 +43,8 @@ def synthetic(R_model: int, tier: str, root, uniform=False, drift=0.0, noise=0.0
 
 
 USED = ["fig15.R6.cubic_model", "fig02.R6.small_on_top_above_phi_n", "fig02.R6.large_on_top_below_phi_n",
-        "table1.R6.cubic.phi_n", "table1.R6.cubic.A", "fig09.contact_peak_vanishes", "fig16.R6.root_near_0.6"]
+        "table1.R6.cubic.phi_n", "table1.R6.cubic.A", "fig09.contact_peak_vanishes", "fig16.R6.root_near_0.6",
+        "fig02.R6.uniform_at_0.6"]
 
 
 def verdict(vs, cid):
@@ -68,18 +69,20 @@ def test_model_plus_noise_is_reproduced(ledgers):
     assert phi_n.status == "reproduced", phi_n
     assert verdict(v, "table1.R6.cubic.A").status == "reproduced"
     assert verdict(v, "fig16.R6.root_near_0.6").status == "reproduced", verdict(v, "fig16.R6.root_near_0.6")
+    assert verdict(v, "fig02.R6.uniform_at_0.6").status == "reproduced", verdict(v, "fig02.R6.uniform_at_0.6")
 
 
 def test_uniform_profiles_are_not_reproduced(ledgers):
     v = ledgers["uniform"]
-    for cid in ("fig15.R6.cubic_model", "fig02.R6.small_on_top_above_phi_n", "fig02.R6.large_on_top_below_phi_n"):
+    for cid in ("fig15.R6.cubic_model", "fig02.R6.small_on_top_above_phi_n", "fig02.R6.large_on_top_below_phi_n",
+                "fig02.R6.uniform_at_0.6"):
         assert verdict(v, cid).status == "not_reproduced", verdict(v, cid)
 
 
 def test_the_other_size_ratio_is_not_reproduced_where_R_matters(ledgers):
     v = ledgers["otherR"]
     for cid in ("fig15.R6.cubic_model", "fig02.R6.small_on_top_above_phi_n", "table1.R6.cubic.phi_n",
-                "fig16.R6.root_near_0.6"):
+                "fig16.R6.root_near_0.6", "fig02.R6.uniform_at_0.6"):
         assert verdict(v, cid).status == "not_reproduced", verdict(v, cid)
 
 

@@ -43,7 +43,24 @@ def test_product_keys_ignore_code_text_and_follow_versions(monkeypatch):
     k = graph.product_key(need, "mini")
     monkeypatch.setitem(graph.PRODUCER_VERSIONS, "profiles", graph.PRODUCER_VERSIONS["profiles"] + 1)
     assert graph.product_key(need, "mini") != k
-    assert graph.product_key(graph.FIGURES["fig09"][0], "mini") == graph.product_key(graph.FIGURES["fig09"][0], "mini")
+
+
+def test_a_comment_appended_to_the_producers_changes_no_product_key(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+
+    src = Path(graph.__file__).resolve().parents[1]
+    shutil.copytree(src / "bidiseg", tmp_path / "bidiseg")
+    for f in ("dem/products.py", "coarse.py", "rdf.py"):
+        with open(tmp_path / "bidiseg" / f, "a") as fh:
+            fh.write("\n# a comment\n")
+    code = ("from bidiseg import graph; print(sorted({graph.product_key(n, 'mini') for f in ('fig02', 'fig09', 'fig19')"
+            " for n in graph.FIGURES[f]}))")
+    keys = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                           env={"PYTHONPATH": str(p), "PATH": "/usr/bin:/bin"}, cwd=tmp_path).stdout
+            for p in (src, tmp_path)]
+    assert keys[0] == keys[1] and len(keys[0]) > 20
 
 
 def test_shipped_products_are_keyed_under_the_versioned_scheme():

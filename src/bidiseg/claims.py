@@ -129,22 +129,8 @@ class Context:
 
 
 def run_gate(ds, phibar: float) -> tuple[bool, str]:
-    """Does the run at ``phibar`` of a profiles series pass the segregation-rate test on its own samples?"""
-    if "phi_s_samples" not in ds.data_vars:
-        return False, "no per-sample data (series archived before they were kept)"
-    s = ds.phi_s_samples.sel(phibar=phibar).values
-    keep = np.any(np.isfinite(s), axis=1)
-    if keep.sum() < 4:
-        return False, "no per-sample data for this run (archived before they were kept)"
-    t, zc = ds.t_sample.sel(phibar=phibar).values[keep], ds.z_com.sel(phibar=phibar).values[keep]
-    try:
-        rt = steadiness.rate_test(s[keep], t, zc)
-    except ValueError as err:
-        return False, f"rate test not possible: {err}"
-    if rt.steady:
-        return True, "steady"
-    return False, (f"not steady: large-grain centre of mass drifts {rt.com_drift:+.2f} +- {rt.com_noise:.2f} d^s over "
-                   f"the samples, halves differ by chi = {rt.halves.chi:.1f}")
+    """The steady gate of one run of a profiles series (:func:`bidiseg.steadiness.series_gate`)."""
+    return steadiness.series_gate(ds, phibar)
 
 
 def steady_runs(ds) -> tuple[list[float], dict[float, str]]:
@@ -264,25 +250,19 @@ def _fig02_r6_uniform(ctx):
 
 
 def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
-    from . import fitting, model
 
     ds = ctx.profiles(R, theta)
     steady, why = steady_runs(ds)
     if not steady:  # measured on every run for information; the verdict stays inconclusive
         return _ungated_rms(ds, R, kind, why)
     sub = ds.sel(phibar=steady)
-    data = sub.phi_s.values
-    other = 6 if R == 3 else 3
-    m = fitting.model_on(sub, model.flux_from_params(kind, paper.TABLE1[(R, kind)]))
-    m_other = fitting.model_on(sub, model.flux_from_params(kind, paper.TABLE1[(other, kind)]))
-    uniform = np.where(np.isfinite(data), sub.phibar.values[:, None], np.nan)
-    r_model, r_other, r_unif = fitting.rms(m, data), fitting.rms(m_other, data), fitting.rms(uniform, data)
+    rms = _rms_against(sub, R, kind)
     se = np.array([steadiness.time_average(sub.phi_s_samples.sel(phibar=pb).values[
         np.any(np.isfinite(sub.phi_s_samples.sel(phibar=pb).values), axis=1)])[1] for pb in steady])
     noise = float(np.sqrt(np.nanmean(se**2)))
-    meas = {"rms_model": round(r_model, 4), "rms_uniform": round(r_unif, 4), f"rms_R{other}_model": round(r_other, 4),
-            "noise": round(noise, 4), "n_runs": len(steady)}
-    beats = r_model + K_SIGMA * noise < min(r_other, r_unif)
+    meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
+    r_model, nulls = rms["rms_model"], [v for k, v in rms.items() if k != "rms_model"]
+    beats = r_model + K_SIGMA * noise < min(nulls)
     note = _gate_note(why)
     if not beats:
         return Outcome("not_reproduced", meas, "model beats both nulls by > 2 noise",

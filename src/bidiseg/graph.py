@@ -291,8 +291,10 @@ def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: d
         replaced[rs] = {float(pb) for pb in ds.phibar.values}
         return ds, []
     old = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
-    if need.dataset == "profiles":
-        merged, log = products.merge_series(old, ds)
+    if need.dataset == "profiles":  # one criterion for every run: the steady gate on its own samples
+        from . import steadiness
+
+        merged, log = products.merge_series(old, ds, replace_if=lambda pb, run: steadiness.series_gate(ds, pb)[0])
         taken = {float(pb) for pb in ds.phibar.values if not any(
             ln.startswith(f"phibar {pb:g}: kept") for ln in log)}
         replaced[rs] = taken

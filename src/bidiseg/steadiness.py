@@ -70,7 +70,7 @@ class RateTest:
     """The segregation-rate test of one run's steady window."""
 
     com_drift: float  # least-squares change of the large grains' centre of mass over the window, d^s
-    com_noise: float  # its standard error (from block means)
+    com_noise: float  # its standard error (least-squares residuals)
     halves: Agreement  # first against second half of the sampled profiles
     steady: bool
 
@@ -130,3 +130,23 @@ def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: f
 
 def _json(d: dict) -> dict:
     return {k: (_json(v) if isinstance(v, dict) else (bool(v) if isinstance(v, np.bool_) else v)) for k, v in d.items()}
+
+
+def series_gate(ds, phibar: float) -> tuple[bool, str]:
+    """Does the run at ``phibar`` of a profiles series pass :func:`rate_test` on its own samples?  Returns
+    (passes, reason); a run without per-sample data never passes."""
+    if "phi_s_samples" not in ds.data_vars:
+        return False, "no per-sample data (series archived before they were kept)"
+    s = ds.phi_s_samples.sel(phibar=phibar).values
+    keep = np.any(np.isfinite(s), axis=1)
+    if keep.sum() < 4:
+        return False, "no per-sample data for this run (archived before they were kept)"
+    t, zc = ds.t_sample.sel(phibar=phibar).values[keep], ds.z_com.sel(phibar=phibar).values[keep]
+    try:
+        rt = rate_test(s[keep], t, zc)
+    except ValueError as err:
+        return False, f"rate test not possible: {err}"
+    if rt.steady:
+        return True, "steady"
+    return False, (f"not steady: large-grain centre of mass drifts {rt.com_drift:+.2f} +- {rt.com_noise:.2f} d^s over "
+                   f"the samples, halves differ by chi = {rt.halves.chi:.1f}")

@@ -473,7 +473,8 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     """Merge a newly assembled series into the archived one: no phibar the archive had is ever dropped.
 
     A phibar only in ``new`` is added; one in both is taken from ``new`` only when ``replace_if(phibar, new_run)``
-    says so (default: the new run reached a steady state, ``steady_detected_at`` not null), else the archived
+    says so (``bidiseg archive`` passes the steady gate, bidiseg.steadiness.series_gate; the default here, for
+    series without per-sample data, is the worker's detector: ``steady_detected_at`` not null), else the archived
     run is kept.  Both must share R, theta, tier and the coarse-graining width.  Returns the merged dataset and a
     log line per phibar decided."""
     def differ(x, y) -> bool:
