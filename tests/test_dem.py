@@ -105,6 +105,30 @@ def test_kill_mid_run_then_resume_and_finish(tmp_path):
     assert len(list((d / "dumps").glob("sample_*.txt"))) == sc.outputs.n_samples
 
 
+def test_interrupted_run_resumes_elsewhere_from_its_checkpoint(tmp_path, monkeypatch):
+    """Interrupt, checkpoint, lose the machine: a fresh runs directory restores the checkpoint by itself and
+    finishes from it; a corrupted restart is refused with the recovering command, not read by LAMMPS."""
+    from bidiseg.dem import checkpoint
+
+    sc = catalogue.chute(3, 0.3, 25, "smoke")
+    d = regenerate(sc, tmp_path / "a", progress=False, max_seconds=8)
+    st = json.loads((d / "state.json").read_text())
+    assert st["stage"] != "done" and len(st["restart_sha256"]) == 64
+    monkeypatch.setenv("BIDISEG_INFLIGHT", str(tmp_path / "inflight"))
+    assert len(checkpoint.save(tmp_path / "a")) == 1
+    bad = tmp_path / "bad" / d.name
+    checkpoint.restore(bad)
+    data = bytearray((bad / "restart.bin").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (bad / "restart.bin").write_bytes(bytes(data))
+    with pytest.raises(RuntimeError, match="checkpoint restore"):
+        regenerate(sc, tmp_path / "bad", progress=False)
+    d2 = regenerate(sc, tmp_path / "b", progress=False)
+    st2 = json.loads((d2 / "state.json").read_text())
+    assert st2["stage"] == "done" and st2["history"][0] == st["history"][0]
+    assert len(json.loads((d2 / "provenance.json").read_text())["launches"]) == 2
+
+
 def test_smoke_intruder_scene(tmp_path):
     sc = catalogue.chute(4.2, None, 25, "smoke")
     d = regenerate(sc, tmp_path, progress=False)

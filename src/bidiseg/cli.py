@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from .dem.checkpoint import CheckpointError  # stdlib only: keeps `--help` light
+
 #: the fidelity tiers (bidiseg.dem.catalogue.TIERS), listed here so that `--help` needs no LAMMPS import
 TIER_NAMES = ("smoke", "mini", "midi", "laptop", "paper", "deep")
 
@@ -46,6 +48,19 @@ def _scenes(a: argparse.Namespace) -> int:
 
     for name, sc in catalogue(a.tier).items():
         print(f"{name:32s} {sc.key()}")
+    return 0
+
+
+def _checkpoint(a: argparse.Namespace) -> int:
+    from .dem import checkpoint
+
+    runs = Path(a.runs)
+    if not runs.is_dir() and a.action == "save":
+        raise UserError(f"--runs {runs}: no such directory")
+    done = checkpoint.save(runs, a.to) if a.action == "save" else checkpoint.restore_all(runs, a.to)
+    for p in done:
+        print(p)
+    print(f"{len(done)} run(s) {'checkpointed' if a.action == 'save' else 'restored'}")
     return 0
 
 
@@ -150,6 +165,11 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
         p.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
         p.set_defaults(func=fn)
+    ck = sub.add_parser("checkpoint", help="pack unfinished runs into data/inflight (save) or unpack them (restore)")
+    ck.add_argument("action", choices=["save", "restore"])
+    ck.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
+    ck.add_argument("--to", default=None, help="checkpoint directory (default: data/inflight of the archive)")
+    ck.set_defaults(func=_checkpoint)
     ar = sub.add_parser("archive", help="store every finished profile series into data/ (with provenance)")
     ar.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
     ar.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
@@ -167,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         return a.func(a)
-    except (UserError, KeyError, LookupError, ValueError, ConnectionError) as err:
+    except (UserError, CheckpointError, KeyError, LookupError, ValueError, ConnectionError) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
         print(f"bidiseg {a.cmd}: error: {str(msg).splitlines()[0] if msg else type(err).__name__}", file=sys.stderr)
         return 2

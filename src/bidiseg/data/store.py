@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
 import json
 import os
 from collections.abc import Iterator
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from ..cbook import sha256
 from .schema import annotate, validate
 
 #: selectors that mark a different kind of run of the same (R, Phi or phibar): an entry carrying one is found only
@@ -21,14 +21,6 @@ FLAG_SELECTORS = ("long", "intruder")
 
 class HashMismatchError(ValueError):
     """A file's sha256 differs from the registry's."""
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def write_dataset(ds: xr.Dataset, name: str, path: Path) -> Path:

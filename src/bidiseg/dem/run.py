@@ -57,6 +57,10 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
     ``max_seconds`` stops the worker after that much wall time (its last restart survives: run again to resume).
     """
     d = run_dir(scene, root)
+    if not (d / "state.json").exists():
+        from .checkpoint import restore
+
+        restore(d)  # a checkpoint committed by an earlier session, if any (data/inflight)
     d.mkdir(parents=True, exist_ok=True)
     spec = scene.spec()
     sj = d / "scene.json"

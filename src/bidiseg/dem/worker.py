@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from . import deck, place
+from .checkpoint import file_sha256, verify_restart
 from .engine import preload_mpi
 from .scene import InclinedPlane, Scene
 
@@ -77,9 +78,10 @@ class Worker:
     def save(self) -> None:
         tmp = self.dir / "restart.tmp"
         self.lmp.command(f"write_restart {tmp}")
-        if self.rank == 0:
-            os.replace(tmp, self.dir / "restart.bin")
+        if self.rank == 0:  # state first, naming the new restart's checksum: a crash between leaves both recoverable
+            self.state["restart_sha256"] = file_sha256(tmp)
             _atomic_json(self.state_path, self.state)
+            os.replace(tmp, self.dir / "restart.bin")
 
     def progress(self, wall: float, steps_atoms: float) -> None:
         if self.rank == 0:
@@ -99,6 +101,7 @@ class Worker:
         """Fresh start or resume; returns True if fresh."""
         restart = self.dir / "restart.bin"
         if self.state is not None and restart.exists():
+            verify_restart(self.dir)
             self.cmds(deck.setup_commands(self.scene, None, str(restart)))
             return False
         pl = place.place(self.scene)

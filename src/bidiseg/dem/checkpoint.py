@@ -1,0 +1,173 @@
+"""Checkpoints of runs in flight, committed with the repository, so a DEM run outlives the machine it ran on.
+
+A run directory (``RUNS/<scene>-<tier>-<key>/``) resumes from ``restart.bin`` + ``state.json`` + ``dumps/``.
+Those live outside the repository; when the machine is not kept, a run that spans sessions would start again
+from t = 0.  :func:`save` packs each unfinished run into ``data/inflight/<run>.tar.xz`` (a consistent
+snapshot: the restart and the state of one and the same chunk) and records its SHA-256 in
+``data/inflight/MANIFEST.json``; :func:`restore` unpacks one, verified, into an empty run directory, which
+``run.regenerate`` does by itself when the directory is missing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import shutil
+import tarfile
+import time
+from pathlib import Path
+
+from ..cbook import sha256 as file_sha256
+
+#: the files a run resumes from (``placement.data`` is only needed for a fresh start)
+RESUME_FILES = ("scene.json", "provenance.json", "state.json", "restart.bin")
+
+
+def inflight_root() -> Path:
+    """``BIDISEG_INFLIGHT``, else ``data/inflight`` beside the archive (see ``bidiseg.data.archive_root``)."""
+    env = os.environ.get("BIDISEG_INFLIGHT")
+    if env:
+        return Path(env)
+    from ..data import archive_root
+
+    return archive_root() / "inflight"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint or restart that cannot be trusted (checksum mismatch, missing file, unpack target in use)."""
+
+
+def _snapshot(run: Path, tries: int = 20) -> dict[str, bytes]:
+    """Read the resume files of ``run`` such that restart and state come from the same chunk.
+
+    The worker writes the restart, then the state, which names the restart's SHA-256 (older workers: no
+    checksum, then the restart must be no newer than the state and neither may change while read)."""
+    for _ in range(tries):
+        m0 = {n: (run / n).stat().st_mtime_ns for n in ("restart.bin", "state.json")}
+        blobs = {n: (run / n).read_bytes() for n in RESUME_FILES if (run / n).exists()}
+        m1 = {n: (run / n).stat().st_mtime_ns for n in ("restart.bin", "state.json")}
+        state = json.loads(blobs["state.json"])
+        want = state.get("restart_sha256")
+        if want is not None:
+            if hashlib.sha256(blobs["restart.bin"]).hexdigest() == want:
+                return blobs
+        elif m0 == m1 and m0["restart.bin"] <= m0["state.json"]:
+            return blobs
+        time.sleep(0.5)
+    raise CheckpointError(f"{run}: restart.bin and state.json kept changing or disagree; is the run writing?")
+
+
+def _pack(run: Path, blobs: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:xz", preset=6) as tar:
+        for name, data in blobs.items():
+            info = tarfile.TarInfo(name)
+            info.size, info.mtime = len(data), int(time.time())
+            tar.addfile(info, io.BytesIO(data))
+        dumps = run / "dumps"
+        for p in sorted(dumps.glob("*.txt")) if dumps.is_dir() else []:
+            tar.add(p, arcname=f"dumps/{p.name}")
+    return buf.getvalue()
+
+
+def _manifest(dest: Path) -> dict:
+    p = dest / "MANIFEST.json"
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def _write_manifest(dest: Path, man: dict) -> None:
+    tmp = dest / "MANIFEST.tmp"
+    tmp.write_text(json.dumps(man, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, dest / "MANIFEST.json")
+
+
+def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]:
+    """Checkpoint every unfinished run under ``runs`` into ``dest``; return the archives written.
+
+    With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed.
+    """
+    dest = Path(dest or inflight_root())
+    dest.mkdir(parents=True, exist_ok=True)
+    man, written = _manifest(dest), []
+    for run in sorted(p for p in Path(runs).iterdir() if (p / "state.json").exists()):
+        state = json.loads((run / "state.json").read_text())
+        if state.get("stage") == "done":
+            if prune and run.name in man:
+                (dest / f"{run.name}.tar.xz").unlink(missing_ok=True)
+                del man[run.name]
+            continue
+        if not (run / "restart.bin").exists():
+            continue
+        blobs = _snapshot(run)
+        data = _pack(run, blobs)
+        tmp = dest / f"{run.name}.tar.xz.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, dest / f"{run.name}.tar.xz")
+        st = json.loads(blobs["state.json"])
+        man[run.name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "stage": st["stage"],
+                         "wall_s": round(st.get("wall", 0.0), 1), "samples": st.get("samples", 0),
+                         "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        written.append(dest / f"{run.name}.tar.xz")
+    _write_manifest(dest, man)
+    return written
+
+
+def restore(run: Path, src: Path | None = None) -> bool:
+    """Unpack the checkpoint of ``run`` (matched by directory name) if one exists; return True if unpacked.
+
+    Refuses (``CheckpointError``) to unpack over an existing run directory that holds a state, or an archive
+    whose SHA-256 differs from its manifest entry."""
+    src = Path(src or inflight_root())
+    entry = _manifest(src).get(run.name)
+    if entry is None:
+        return False
+    if (run / "state.json").exists():
+        raise CheckpointError(f"{run} already holds a run; remove it to restore its checkpoint from {src}")
+    arc = src / f"{run.name}.tar.xz"
+    data = arc.read_bytes()
+    if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+        raise CheckpointError(f"{arc} does not match its SHA-256 in {src / 'MANIFEST.json'}")
+    tmp = run.with_name(run.name + ".restoring")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
+        tar.extractall(tmp, filter="data")
+    (tmp / "dumps").mkdir(exist_ok=True)
+    run.parent.mkdir(parents=True, exist_ok=True)
+    if run.exists():  # an empty directory (e.g. made by a failed start): replace it
+        shutil.rmtree(run)
+    os.replace(tmp, run)
+    return True
+
+
+def verify_restart(run: Path) -> None:
+    """Raise ``CheckpointError`` if ``run/restart.bin`` differs from the SHA-256 its state records.
+
+    The message names the recovering command.  States written before checksums existed carry none and pass
+    (their checksum is added at the next write).  The worker writes the state before it renames
+    ``restart.tmp`` to ``restart.bin``; a run interrupted between the two is completed here."""
+    state = json.loads((run / "state.json").read_text())
+    want = state.get("restart_sha256")
+    if want is None or file_sha256(run / "restart.bin") == want:
+        return
+    tmp = run / "restart.tmp"
+    if tmp.exists() and file_sha256(tmp) == want:
+        os.replace(tmp, run / "restart.bin")
+    else:
+        raise CheckpointError(
+            f"{run / 'restart.bin'} is corrupt (SHA-256 differs from state.json): restore it with "
+            f"`rm -r {run} && bidiseg checkpoint restore --runs {run.parent}` if a checkpoint exists, "
+            f"else `rm -r {run}` to start the run afresh")
+
+
+def restore_all(runs: Path, src: Path | None = None) -> list[Path]:
+    """Restore every checkpoint in ``src`` whose run directory under ``runs`` holds no run yet."""
+    src = Path(src or inflight_root())
+    out = []
+    for name in sorted(_manifest(src)):
+        run = Path(runs) / name
+        if not (run / "state.json").exists() and restore(run, src):
+            out.append(run)
+    return out

@@ -1,0 +1,113 @@
+"""Checkpoints of runs in flight (bidiseg.dem.checkpoint): a consistent, verified round trip; a corrupt
+restart is named with the command that recovers; a finished run's checkpoint is pruned."""
+
+import hashlib
+import json
+import os
+
+import pytest
+
+from bidiseg import cli
+from bidiseg.dem import checkpoint
+
+
+def _fake_run(root, name="chute_R6_phi0.5_th25-deep-0123456789abcdef", stage="flow", with_sha=True):
+    d = root / name
+    (d / "dumps").mkdir(parents=True)
+    restart = os.urandom(4096)
+    (d / "restart.bin").write_bytes(restart)
+    state = {"stage": stage, "wall": 12.5, "samples": 2, "history": [[1.0, 2.0, 3.0]]}
+    if with_sha:
+        state["restart_sha256"] = hashlib.sha256(restart).hexdigest()
+    (d / "state.json").write_text(json.dumps(state))
+    (d / "scene.json").write_text('{"name": "x"}')
+    (d / "provenance.json").write_text('{"launches": []}')
+    (d / "dumps" / "sample_000.txt").write_text("ITEM: TIMESTEP\n0\n")
+    return d
+
+
+def test_round_trip_restores_identical_files(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    written = checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    assert [p.name for p in written] == [run.name + ".tar.xz"]
+    man = json.loads((tmp_path / "inflight" / "MANIFEST.json").read_text())
+    assert man[run.name]["stage"] == "flow" and man[run.name]["samples"] == 2
+    fresh = tmp_path / "elsewhere"
+    restored = checkpoint.restore_all(fresh, tmp_path / "inflight")
+    assert restored == [fresh / run.name]
+    for rel in ("restart.bin", "state.json", "scene.json", "provenance.json", "dumps/sample_000.txt"):
+        assert (fresh / run.name / rel).read_bytes() == (run / rel).read_bytes(), rel
+    checkpoint.verify_restart(fresh / run.name)
+    # a second restore does nothing (the run exists); restoring over a live run is refused
+    assert checkpoint.restore_all(fresh, tmp_path / "inflight") == []
+    with pytest.raises(checkpoint.CheckpointError, match="already holds a run"):
+        checkpoint.restore(fresh / run.name, tmp_path / "inflight")
+
+
+def test_tampered_archive_is_refused(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    arc = tmp_path / "inflight" / f"{run.name}.tar.xz"
+    data = bytearray(arc.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    arc.write_bytes(bytes(data))
+    with pytest.raises(checkpoint.CheckpointError, match="SHA-256"):
+        checkpoint.restore(tmp_path / "new" / run.name, tmp_path / "inflight")
+    assert not (tmp_path / "new" / run.name).exists()
+
+
+def test_corrupt_restart_names_the_recovery(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    data = bytearray((run / "restart.bin").read_bytes())
+    data[100] ^= 0x01
+    (run / "restart.bin").write_bytes(bytes(data))
+    with pytest.raises(checkpoint.CheckpointError, match="bidiseg checkpoint restore"):
+        checkpoint.verify_restart(run)
+
+
+def test_interrupted_save_is_completed(tmp_path):
+    """The worker writes the state (naming the new checksum) before renaming restart.tmp: a run stopped
+    between the two resumes from restart.tmp."""
+    run = _fake_run(tmp_path / "runs")
+    new = os.urandom(4096)
+    (run / "restart.tmp").write_bytes(new)
+    st = json.loads((run / "state.json").read_text())
+    st["restart_sha256"] = hashlib.sha256(new).hexdigest()
+    (run / "state.json").write_text(json.dumps(st))
+    checkpoint.verify_restart(run)
+    assert (run / "restart.bin").read_bytes() == new and not (run / "restart.tmp").exists()
+
+
+def test_snapshot_refuses_a_restart_that_disagrees_with_its_state(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    (run / "restart.bin").write_bytes(os.urandom(4096))  # newer restart, state still names the old one
+    with pytest.raises(checkpoint.CheckpointError, match="disagree"):
+        checkpoint._snapshot(run, tries=2)
+
+
+def test_old_state_without_checksum_needs_restart_no_newer_than_state(tmp_path):
+    run = _fake_run(tmp_path / "runs", with_sha=False)
+    os.utime(run / "restart.bin", ns=(2_000_000_000_000_000_000, 2_000_000_000_000_000_000))
+    with pytest.raises(checkpoint.CheckpointError):
+        checkpoint._snapshot(run, tries=2)
+    os.utime(run / "state.json", ns=(2_000_000_000_000_000_001, 2_000_000_000_000_000_001))
+    assert set(checkpoint._snapshot(run, tries=1)) >= {"restart.bin", "state.json"}
+
+
+def test_finished_run_is_pruned(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    st = json.loads((run / "state.json").read_text())
+    st["stage"] = "done"
+    (run / "state.json").write_text(json.dumps(st))
+    assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []
+    assert json.loads((tmp_path / "inflight" / "MANIFEST.json").read_text()) == {}
+    assert not list((tmp_path / "inflight").glob("*.tar.xz"))
+
+
+def test_cli_checkpoint(tmp_path, capsys):
+    _fake_run(tmp_path / "runs")
+    assert cli.main(["checkpoint", "save", "--runs", str(tmp_path / "runs"), "--to", str(tmp_path / "c")]) == 0
+    assert "1 run(s) checkpointed" in capsys.readouterr().out
+    assert cli.main(["checkpoint", "save", "--runs", str(tmp_path / "nope")]) == 2
+    assert "no such directory" in capsys.readouterr().err
