@@ -155,3 +155,48 @@ def test_solver_cache_is_bounded_and_changes_no_result():
     for k in range(steady.SOLVER_CACHE_SIZE + 5):
         steady.profile(model.CubicFlux(A=0.3, phi_n=0.5 + k * 1e-3), 0.3, z, 100.0)
     assert len(steady._SOLVERS) == steady.SOLVER_CACHE_SIZE
+
+
+# --- coincident roots (issue 17): a double root of the quintic outside, at or beside the profile's interval ---
+DOUBLE_ROOT_CASES = [
+    # (name, B1, B2, B3, B4, phibar): 1 + B3 phi + B4 phi^2 = (1 - 2 phi)(1 - 3 phi) puts a root on B2 = 0.5
+    ("double root 0.5 outside (0, 1/3)", 0.6, 0.5, -5.0, 6.0, 0.1),
+    ("double root 0.5 at the surface", 0.6, 0.5, -5.0, 6.0, 0.4),
+    ("double root 0.5 at the base", 0.6, 0.5, -5.0, 6.0, 0.7),
+    ("double root at 1 outside (0, 0.3)", 0.6, 0.3, -3.0, 2.0, 0.2),
+    ("double root at 1 at the surface", 0.6, 0.3, -3.0, 2.0, 0.7),
+    ("exact double quadratic root 0.7 inside (0.2, 1)", 0.6, 0.2, -2 / 0.7, 1 / 0.49, 0.5),
+    ("near-double: B2 = 0.5 + 1e-9", 0.6, 0.5 + 1e-9, -5.0, 6.0, 0.1),
+]
+
+
+@pytest.mark.parametrize("name,B1,B2,B3,B4,phibar", DOUBLE_ROOT_CASES, ids=[c[0] for c in DOUBLE_ROOT_CASES])
+def test_quintic_double_roots_match_an_ode_integration(name, B1, B2, B3, B4, phibar):
+    """Independent reference: integrate d phi / ds = -f / D0 (s = -ln(1 - z/h)) from the solver's base value with
+    DOP853 at rtol 1e-13, and the depth-mean as int phi e^{-s} ds.  Before the fix the first case was
+    non-monotone with its mean off by 2.4e-3, and the double root at 1 raised on NaN."""
+    from scipy.integrate import quad, solve_ivp
+
+    F, D0 = model.QuinticFlux(B1, B2, B3, B4), 0.04
+    sol = steady.solve(F, phibar, 1.0, D0)
+    ode = solve_ivp(lambda s, y: -F(y) / D0, (0, 60), [sol.base_value], method="DOP853", rtol=1e-13, atol=1e-15,
+                    dense_output=True)
+    assert ode.success
+    mean = quad(lambda s: ode.sol(s)[0] * np.exp(-s), 0, 60, limit=500, epsabs=1e-14, epsrel=1e-13)[0]
+    assert abs(mean - phibar) < 1e-10
+    s = np.linspace(0, 12, 50)
+    phi = steady.profile(F, phibar, 1 - np.exp(-s), 1.0, D0)
+    assert np.max(np.abs(phi - ode.sol(s)[0])) < 1e-10
+    assert np.all(np.diff(phi) <= 0) or np.all(np.diff(phi) >= 0)
+
+
+def test_a_triple_root_is_refused_with_a_message():
+    F = model.QuinticFlux(0.6, 0.3, -2.0, 1.0)  # (1 - phi)^3 (0.3 - phi) phi
+    with pytest.raises(ValueError, match="multiplicity >= 3 at phi = 1"):
+        steady.profile(F, 0.7, np.linspace(0, 1, 5), 1.0)
+
+
+def test_an_exact_double_quadratic_root_stays_real():
+    """np.roots splits (1 - phi / 0.7)^2 into a complex pair ~1e-8 apart, which a profile would cross."""
+    r = model.QuinticFlux(0.6, 0.2, -2 / 0.7, 1 / 0.49).roots
+    assert np.all(r.imag == 0) and np.sum(np.isclose(r.real, 0.7, atol=1e-12)) == 2

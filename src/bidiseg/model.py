@@ -138,6 +138,22 @@ class CubicFlux(Flux):
         return self.params["phi_n"]
 
 
+def _quadratic_roots(a: float, b: float, c: float) -> NDArray[np.complex128]:
+    """Roots of a x^2 + b x + c (a != 0), a double root made exact when the discriminant is at rounding level.
+
+    ``np.roots`` splits an exact double root into a pair ~1e-8 apart (often complex), which would turn a
+    double zero of the flux inside (0, 1) into a tiny complex pair that a steady profile crosses."""
+    disc = b * b - 4.0 * a * c
+    if abs(disc) <= 64 * np.finfo(float).eps * max(b * b, abs(4.0 * a * c)):
+        r = -b / (2.0 * a)
+        return np.array([r, r], dtype=complex)
+    if disc > 0:
+        q = -0.5 * (b + np.copysign(np.sqrt(disc), b))  # no cancellation (Numerical Recipes 5.6)
+        return np.array([q / a, c / q], dtype=complex)
+    re, im = -b / (2.0 * a), np.sqrt(-disc) / (2.0 * abs(a))
+    return np.array([re + 1j * im, re - 1j * im], dtype=complex)
+
+
 class QuinticFlux(Flux):
     """The quintic flux (eq 5.14): ``f5 = B1 phi (1 - phi) (B2 - phi) (1 + B3 phi + B4 phi^2)``."""
 
@@ -148,7 +164,7 @@ class QuinticFlux(Flux):
         B4 = _finite("B4", B4)
         # K prod(phi - r): (1 - phi)(B2 - phi) = (phi - 1)(phi - B2); 1 + B3 phi + B4 phi^2 = B4 (phi - r+)(phi - r-)
         if B4 != 0.0:
-            quad_roots = np.roots([B4, B3, 1.0]).astype(complex)
+            quad_roots = _quadratic_roots(B4, B3, 1.0)
             K = B1 * B4
         elif B3 != 0.0:
             quad_roots = np.array([-1.0 / B3], dtype=complex)

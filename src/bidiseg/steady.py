@@ -83,30 +83,44 @@ def _log1p_over_x(x: NDArray) -> NDArray:
 
 
 def _newton_increasing(
-    g: Callable[[NDArray], tuple[NDArray, NDArray]],
+    g: Callable[[NDArray, NDArray], tuple[NDArray, NDArray]],
     target: NDArray,
     lo: NDArray,
     hi: NDArray,
     x0: NDArray,
     tol: float = 1e-15,
 ) -> NDArray:
-    """Solve g(x) = target for increasing g on brackets [lo, hi] (vectorised, Newton with bisection guard)."""
+    """Solve g(x) = target for increasing g on brackets [lo, hi] (vectorised, Newton with bisection guard).
+
+    ``g(x, idx)`` returns value and slope at ``x`` for the elements ``idx`` of the problem: only the elements
+    not yet converged are evaluated, so a few slow points do not cost a full evaluation per iteration."""
     x = np.clip(x0, lo, hi).astype(float)
     lo = lo.astype(float).copy()
     hi = hi.astype(float).copy()
+    act = np.arange(x.size)
+    clipped = np.zeros(x.size, dtype=bool)
     for _ in range(200):
-        val, der = g(x)
-        r = val - target
-        lo = np.where(r < 0, x, lo)
-        hi = np.where(r > 0, x, hi)
+        xa, la, ha = x[act], lo[act], hi[act]
+        val, der = g(xa, act)
+        r = val - target[act]
+        la = np.where(r < 0, xa, la)
+        ha = np.where(r > 0, xa, ha)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(der > 0, r / der, 0.0)
-        x_new = x - step
-        bad = ~((x_new > lo) & (x_new < hi)) | (der <= 0) | ~np.isfinite(x_new)
-        x_new = np.where(bad, 0.5 * (lo + hi), x_new)
-        done = (np.abs(x_new - x) <= tol * (1.0 + np.abs(x))) | (r == 0)
-        x = np.where(r == 0, x, x_new)
-        if np.all(done | (hi - lo <= 4e-16 * (1.0 + np.abs(x)))):
+        x_new = xa - step
+        # a Newton step beyond the bracket goes to the bracket's end once (the root may sit there: z = 0 is
+        # u_b itself, or a table break), then falls back to bisection, which reaches an end only linearly
+        tiny = (der > 0) & (np.abs(step) <= tol * (1.0 + np.abs(xa)))  # converged (x_new may round onto xa)
+        out = ~((x_new > la) & (x_new < ha)) & ~tiny | (der <= 0) | ~np.isfinite(x_new)
+        end = np.where(step < 0, ha, la)
+        clip = out & ~clipped[act] & (der > 0) & np.isfinite(x_new) & (end != xa)
+        x_new = np.where(clip, end, np.where(out, 0.5 * (la + ha), x_new))
+        clipped[act] = clip
+        done = tiny | (np.abs(x_new - xa) <= tol * (1.0 + np.abs(xa))) | (r == 0) | (ha - la <= 2e-15 * (1.0 + np.abs(xa)))
+        x[act] = np.where(r == 0, xa, x_new)
+        lo[act], hi[act] = la, ha
+        act = act[~done]
+        if act.size == 0:
             return x
     raise RuntimeError("steady: Newton iteration did not converge (please report: this is a bug)")
 
@@ -175,17 +189,23 @@ class _Interval:
                 j = min(cand, key=lambda j: abs(roots[j].real - e.r))
                 used.add(j)
                 e.cluster = float(roots[j].real)
+        for e in ends:
+            extra = [j for j in range(len(roots)) if j not in used and abs(roots[j].imag) < _ROOT_TOL
+                     and abs(roots[j].real - e.r) <= cluster_tol]
+            if extra:
+                raise ValueError(f"steady: the {self.flux.name} flux {self.flux.params} has a root of multiplicity "
+                                 f">= 3 at phi = {e.r:.6g}, which the exact solver does not handle")
         others = np.array([roots[j] for j in range(len(roots)) if j not in used], dtype=complex)
         self.other_roots = others
-        # residues of 1/f at the other roots: c_k = 1/f'(rho_k)
+        # residues of 1/f at the simple other roots (c_k = 1/f'(rho_k)); clusters of near-coincident other roots
+        # (a double root outside the interval) are summed by a contour integral instead (see _cluster_terms)
+        singles, self.clusters = self._group_others(others)
+        self.single_roots = others[singles]
         coefs = []
-        for k, rho in enumerate(roots):
-            if k in used:
-                continue
+        for rho in self.single_roots:
             prod = complex(self.flux.K)
-            for j, r in enumerate(roots):
-                if j != k:
-                    prod *= rho - r
+            for r in np.delete(roots, int(np.argmin(np.abs(roots - rho)))):
+                prod *= rho - r
             coefs.append(1.0 / prod)
         self.other_coefs = np.array(coefs, dtype=complex)
         for e in ends:
@@ -206,7 +226,10 @@ class _Interval:
             e.alpha = float((1.0 / P0).real)
             e.beta = float((-Pdd / (P0 * P1)).real)
         self.ends = (ends[0], ends[1])
-        self.p_left = float(self.dLambda(np.array([-745.0]))[0])
+        if self.ends[0].cluster == self.ends[0].r:  # exact double root at the surface: Lambda ~ -e^{-u}, no slope
+            self.p_left = np.inf
+        else:
+            self.p_left = float(self.dLambda(np.array([-745.0]))[0])
         if not (self.p_left > 0 and self.dLambda(np.array([0.0]))[0] > 0):
             raise RuntimeError("steady: internal orientation error (Lambda must increase towards the base)")
 
@@ -239,10 +262,63 @@ class _Interval:
         if len(self.other_roots):
             ph = self.phi(u)
             acc = np.zeros(u.shape, dtype=complex)
-            for c, rho in zip(self.other_coefs, self.other_roots):
+            for c, rho in zip(self.other_coefs, self.single_roots):
                 acc = acc + c * np.log((ph - rho).astype(complex))
+            for cl in self.clusters:
+                acc = acc + self._cluster_term(cl, ph)
             total = total + acc.real
         return self.D0 * total
+
+    def _group_others(self, others: NDArray) -> tuple[NDArray, list[dict]]:
+        """Split the other roots into simple ones and clusters (roots closer to each other than a tenth of their
+        distance to the interval, where partial fractions would cancel catastrophically, e.g. B2 equal to a root
+        of 1 + B3 phi + B4 phi^2).  Each cluster gets a circle (centre, radius) for :meth:`_cluster_term`."""
+        lo, hi = min(self.r_s, self.r_b), max(self.r_s, self.r_b)
+
+        def dist_to_interval(z: complex) -> float:
+            return float(abs(z - min(max(z.real, lo), hi)))
+
+        n = len(others)
+        label = list(range(n))
+        for i in range(n):
+            for j in range(i + 1, n):
+                if abs(others[i] - others[j]) < 0.1 * min(dist_to_interval(others[i]), dist_to_interval(others[j])):
+                    old, new = label[j], label[i]
+                    label = [new if x == old else x for x in label]
+        singles, clusters = [], []
+        for lab in sorted(set(label)):
+            idx = [k for k in range(n) if label[k] == lab]
+            if len(idx) == 1:
+                singles.append(idx[0])
+                continue
+            members = others[idx]
+            centre = complex(members.mean())
+            spread = float(np.max(np.abs(members - centre)))
+            outside = [z for k, z in enumerate(others) if k not in idx]
+            far = min([dist_to_interval(centre)] + [abs(z - centre) for z in outside]
+                      + [abs(r - centre) for r in (self.r_s, self.r_b)])
+            radius = float(np.sqrt(max(spread, far / 64.0) * far))
+            if not spread < radius < far:
+                raise ValueError(f"steady: the {self.flux.name} flux {self.flux.params} has roots too close to "
+                                 f"each other and to the profile's interval to separate")
+            clusters.append({"centre": centre, "radius": radius, "right": centre.real > hi})
+        return np.array(singles, dtype=int), clusters
+
+    _CONTOUR = np.exp(2j * np.pi * np.arange(64) / 64)
+
+    def _cluster_term(self, cl: dict, ph: NDArray) -> NDArray:
+        """Sum over a cluster's roots of Res[log(+-(phi - zeta)) / f(zeta)]: the cluster's part of int dphi / f,
+        exact for any multiplicity, by the 64-point trapezoid rule on a circle round the cluster (geometric
+        convergence: the integrand is analytic on an annulus of radius ratio >= 8 either side of it).
+
+        The log's branch cut points away from the cluster (it lies on one side of the interval); the other
+        branch only shifts Lambda by a constant."""
+        zeta = cl["centre"] + cl["radius"] * self._CONTOUR
+        fz = np.full(zeta.shape, complex(self.flux.K))
+        for r in self.flux.roots:
+            fz = fz * (zeta - r)
+        diff = zeta[None, :] - ph[..., None] if cl["right"] else ph[..., None] - zeta[None, :]
+        return np.mean(np.log(diff) * ((zeta - cl["centre"]) / fz)[None, :], axis=-1)
 
     def dLambda(self, u: NDArray) -> NDArray:
         """Lambda'(u) = -D0 / (K Delta prod_{rho not r_s, r_b} (phi - rho)): smooth, positive."""
@@ -258,6 +334,9 @@ class _Interval:
         return -self.D0 / prod.real
 
     def value_and_slope(self, u: NDArray) -> tuple[NDArray, NDArray]:
+        return self.Lambda(u), self.dLambda(u)
+
+    def _g_lambda(self, u: NDArray, idx: NDArray) -> tuple[NDArray, NDArray]:
         return self.Lambda(u), self.dLambda(u)
 
     # -- the cumulative mean table --
@@ -296,7 +375,7 @@ class _Interval:
             return lo
         if lam_target >= lam_hi:
             return hi
-        return float(_newton_increasing(self.value_and_slope, np.array([lam_target]), np.array([lo]), np.array([hi]),
+        return float(_newton_increasing(self._g_lambda, np.array([lam_target]), np.array([lo]), np.array([hi]),
                                         np.array([0.5 * (lo + hi)]))[0])
 
     def build_table(self) -> dict:
@@ -358,7 +437,7 @@ class _Interval:
             k = np.clip(k, 0, len(t["u"]) - 2)
             lo, hi = t["u"][k], t["u"][k + 1]
             guess = lo + (hi - lo) * (y[inside] - t["Y"][k]) / np.maximum(t["Y"][k + 1] - t["Y"][k], 1e-300)
-            out[inside] = _newton_increasing(lambda u: self._Y_in_panel(u, k), y[inside], lo, hi, guess, self.tol)
+            out[inside] = _newton_increasing(lambda u, i: self._Y_in_panel(u, k[i]), y[inside], lo, hi, guess, self.tol)
         for i in np.flatnonzero(~inside):
             out[i] = self._base_outside(float(y[i]))
         return out
@@ -409,7 +488,7 @@ class _Interval:
             lo = np.where(bad, lo - 2.0 * (np.abs(lo) + 1.0), lo)
         lo = np.minimum(lo, hi)
         guess = np.where(inside, np.interp(target, lam, t["u"]), 0.5 * (lo + hi))
-        return _newton_increasing(self.value_and_slope, target, lo, hi, guess, self.tol)
+        return _newton_increasing(self._g_lambda, target, lo, hi, guess, self.tol)
 
 
 # --- public API ---------------------------------------------------------------------------------------
