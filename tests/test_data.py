@@ -215,3 +215,22 @@ def test_real_dns_failure_is_reported_not_hung(monkeypatch, tmp_path):
     with pytest.raises(ConnectionError, match="shipped in data/"):
         zenodo.fetch("phi_s_R6_theta25.csv", progressbar=False)
     assert time.monotonic() - t0 < 5
+
+
+def test_a_pinned_hash_is_what_a_download_must_match(mock_zenodo, monkeypatch, tmp_path):
+    """zenodo.KNOWN_HASHES overrides the record's checksum: a record serving other bytes is refused, no file kept."""
+    monkeypatch.setattr(zenodo, "KNOWN_HASHES", {"phi_s_R6_theta25.csv": "md5:" + hashlib.md5(b"the pinned bytes").hexdigest()})
+    with pytest.raises(ValueError, match="hash"):
+        zenodo.fetch("phi_s_R6_theta25.csv", progressbar=False)
+    cache = tmp_path / "cache"
+    assert not cache.exists() or list(cache.iterdir()) == []
+    monkeypatch.setattr(zenodo, "KNOWN_HASHES", {"phi_s_R6_theta25.csv": "md5:" + hashlib.md5(csv_bytes()).hexdigest()})
+    assert zenodo.fetch("phi_s_R6_theta25.csv", progressbar=False).read_bytes() == csv_bytes()
+
+
+def test_source_zenodo_still_asks_the_record_when_cached(mock_zenodo, tmp_path):
+    empty_archive = tmp_path / "archive"
+    empty_archive.mkdir()
+    zenodo.fetch("phi_s_R6_theta25.csv", progressbar=False)
+    assert data.load("profiles", source="zenodo", root=empty_archive, R=6, theta=25).attrs["loaded_from"] == "zenodo"
+    assert data.load("profiles", source="auto", root=empty_archive, R=6, theta=25).attrs["loaded_from"] == "cache"

@@ -6,8 +6,10 @@ r"""Coarse-graining particle data into continuum fields, Appendix B (B1)-(B5).
 (B5)  u(z) = 1/(Lx Ly Phi(z)) sum_i V_i u_i exp(-(z - z_i)^2/2c^2) / (sqrt(2 pi) c) H(3c - |z - z_i|)
 
 Each particle touches only the grid points within 3c of it, so the cost is linear in the number of
-particles (``N * 6c/dz`` kernel evaluations on a uniform grid); the result equals the direct double sum
-over particles and grid points.  Lengths are in d^s.
+particles (``N * 6c/dz`` kernel evaluations on a uniform grid, or for wide kernels a convolution no longer than
+the grid and the particles' extent); the result equals the direct double sum over particles and grid points.
+A width c more than ``MAX_SPANS`` times the extent of the grid and the particles is refused: such a kernel is
+flat over everything and resolves nothing.  Lengths are in d^s.
 """
 
 from __future__ import annotations
@@ -20,9 +22,11 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = ["Profile1D", "profile_1d", "velocity_1d", "field_2d", "free_surface", "time_average", "SPECIES"]
 
 SPECIES = {"s": 0, "l": 1}  # species codes: 0 = small, 1 = large
+MAX_SPANS = 100  # the largest c accepted, in units of the extent of the grid and the particles
 
 
 def _validate(z_i: NDArray, d_i: NDArray, species: NDArray, c: float, grid: NDArray) -> None:
+    """Check the particles, the grid and the width ``c`` of one coordinate; raise ValueError naming the culprit."""
     if c is None or not np.isfinite(c) or c <= 0:
         raise ValueError(f"coarse-graining width c must be finite and > 0, got {c!r}")
     if z_i.ndim != 1 or d_i.shape != z_i.shape or species.shape != z_i.shape:
@@ -38,6 +42,18 @@ def _validate(z_i: NDArray, d_i: NDArray, species: NDArray, c: float, grid: NDAr
     steps = np.diff(grid)
     if np.any(steps <= 0) or not np.allclose(steps, steps[0], rtol=1e-9, atol=0):
         raise ValueError("the output grid must be uniform and increasing")
+    points = np.concatenate([grid, z_i])
+    span = float(points.max() - points.min())
+    if c > MAX_SPANS * span:
+        raise ValueError(f"c = {c:g} is larger than {MAX_SPANS}x the span {span:g} of the grid and particles: "
+                         "the kernel would be flat over all of them")
+
+
+def _check_lengths(**lengths: float) -> None:
+    """The box lengths (Lx, Ly) must be finite and > 0."""
+    for name, value in lengths.items():
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
 
 
 def _gauss_sum_1d(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
@@ -51,12 +67,14 @@ def _gauss_sum_1d(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> ND
 
 
 def _gauss_sum_moments(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
-    """The same sum in O(N P + M W P).  Write z_i = z_0 + (k_i + f_i) dz with integer k_i and f_i in [0, 1), and
+    """The same sum in O(N P + B K P).  Write z_i = z_0 + (k_i + f_i) dz with integer k_i and f_i in [0, 1), and
     alpha = dz^2 / 2c^2; a grid point j = k_i + m gets w_i exp(-alpha (m - f_i)^2)
     = w_i e^{-alpha f_i^2} e^{-alpha m^2} sum_p (2 alpha m f_i)^p / p!.  So per bin k the moments
     M_p[k] = sum_{i in k} w_i e^{-alpha f_i^2} f_i^p, convolved with e^{-alpha m^2} (2 alpha m)^p / p!, give every
     point whose inclusion (|m - f| <= 3c/dz) holds for all f; the two edge offsets whose inclusion depends on f_i
-    are added particle by particle.  P is chosen so the truncated series is exact to 1e-17 relative."""
+    are added particle by particle.  P is chosen so the truncated series is exact to 1e-17 relative.  The
+    convolution runs over the B occupied bins and the K offsets that join them to the grid, so its cost is bounded
+    by the extent of the grid and the particles, however wide the kernel."""
     z0, dz = grid[0], grid[1] - grid[0]
     n = len(grid)
     C = 3.0 * c / dz
@@ -70,31 +88,35 @@ def _gauss_sum_moments(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) 
     while term > 1e-17:
         term *= xmax / P
         P += 1
-    # bins that can reach the grid: k in [-m_hi - 1, n - m_lo + 1]
-    k0 = -m_hi - 1
-    nk = n - m_lo + 2 - k0
-    keep = (k >= k0) & (k < k0 + nk)
-    kk, ff = k[keep] - k0, f[keep]
-    a = weights[keep] * np.exp(-alpha * ff * ff)
-    m = np.arange(m_lo, m_hi + 1)
-    base = np.exp(-alpha * m * m)
-    out_full = np.zeros(nk + len(m) - 1)
-    coef = np.ones_like(m, dtype=float)
-    fp = np.ones_like(ff)
-    for p in range(P):
-        M_p = np.bincount(kk, weights=a * fp, minlength=nk)
-        out_full += np.convolve(M_p, base * coef)
-        fp = fp * ff
-        coef = coef * (2 * alpha * m) / (p + 1)
-    # out_full[q] collects bin kk and offset index s with q = kk + s, i.e. grid j = (kk + k0) + (m_lo + s)
-    shift = -(k0 + m_lo)
-    out = out_full[shift : shift + n].copy()
+    out = np.zeros(n)
+    keep = (k >= -m_hi) & (k <= n - 1 - m_lo)  # bins whose interior offsets reach the grid
+    if keep.any():
+        k_first, k_last = int(k[keep].min()), int(k[keep].max())
+        m = np.arange(max(m_lo, -k_last), min(m_hi, n - 1 - k_first) + 1)  # offsets from these bins to the grid
+        kk, ff = k[keep] - k_first, f[keep]
+        a = weights[keep] * np.exp(-alpha * ff * ff)
+        base = np.exp(-alpha * m * m)
+        coef = np.ones_like(m, dtype=float)
+        fp = np.ones_like(ff)
+        for p in range(P):
+            M_p = np.bincount(kk, weights=a * fp, minlength=k_last - k_first + 1)
+            # entry q of the convolution is bin kk and offset index s with q = kk + s: grid j = q + k_first + m[0]
+            _add_shifted(out, np.convolve(M_p, base * coef), k_first + int(m[0]))
+            fp = fp * ff
+            coef = coef * (2 * alpha * m) / (p + 1)
     # the two f-dependent edge offsets, particle by particle
     for e in (m_lo - 1, m_hi + 1):
         j = k + e
         inside = (np.abs(e - f) * dz <= 3.0 * c) & (j >= 0) & (j < n)
         out += np.bincount(j[inside], weights=weights[inside] * np.exp(-alpha * (e - f[inside]) ** 2), minlength=n)
     return out / (np.sqrt(2.0 * np.pi) * c)
+
+
+def _add_shifted(out: NDArray, values: NDArray, start: int) -> None:
+    """out[start + q] += values[q] for the q that land inside ``out``."""
+    lo, hi = max(start, 0), min(start + len(values), len(out))
+    if lo < hi:
+        out[lo:hi] += values[lo - start : hi - start]
 
 
 def _gauss_sum_direct(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -> NDArray:
@@ -150,11 +172,12 @@ def profile_1d(
 ) -> Profile1D:
     """(B1)-(B2): volume fractions Phi^s(z), Phi^l(z) of one snapshot on the uniform grid ``z``.
 
-    An empty species raises (a silent zero field hides a selection bug) unless ``allow_empty``."""
+    An empty species raises (a silent zero field hides a selection bug) unless ``allow_empty``; so do a width
+    ``c`` that is not finite and > 0 or exceeds ``MAX_SPANS`` times the extent of ``z`` and ``z_i``, and box
+    lengths ``Lx``, ``Ly`` that are not finite and > 0 (ValueError naming the argument)."""
     z_i, d_i, species, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, species, z))
     _validate(z_i, d_i, species, c, z)
-    if not (Lx > 0 and Ly > 0):
-        raise ValueError("Lx and Ly must be > 0")
+    _check_lengths(Lx=Lx, Ly=Ly)
     _check_species(species, allow_empty)
     V = np.pi / 6.0 * d_i**3
     area = Lx * Ly
@@ -170,6 +193,7 @@ def velocity_1d(
     """(B5): volume-weighted coarse-grained velocity u(z) (NaN where Phi = 0)."""
     z_i, d_i, u_i, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, u_i, z))
     _validate(z_i, d_i, np.zeros_like(z_i), c, z)
+    _check_lengths(Lx=Lx, Ly=Ly)
     if u_i.shape != z_i.shape or not np.all(np.isfinite(u_i)):
         raise ValueError("u_i must be finite and shaped like z_i")
     V = np.pi / 6.0 * d_i**3
@@ -199,9 +223,10 @@ def field_2d(
     y_i, z_i, d_i, species, y, z = (np.asarray(a, dtype=float) for a in (y_i, z_i, d_i, species, y, z))
     _validate(z_i, d_i, species, c, z)
     _validate(y_i, d_i, species, c, y)
+    _check_lengths(Lx=Lx, Ly=Ly)
     _check_species(species, allow_empty)
     if 6 * c > Ly:
-        raise ValueError("c too large for the periodic width Ly (6c > Ly)")
+        raise ValueError(f"c = {c:g} is too large for the periodic width Ly = {Ly:g} (6c > Ly)")
     V = np.pi / 6.0 * d_i**3
     out = []
     y0, dy, ny = y[0], y[1] - y[0], len(y)

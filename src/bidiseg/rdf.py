@@ -24,6 +24,9 @@ from scipy.spatial import cKDTree
 
 __all__ = ["RDF", "compute", "contact_value", "pair_distances", "wrap"]
 
+MAX_BINS = 1_000_000  # the most r bins compute() accepts (r_max / dr)
+_BLOCK = 4_000_000  # values per block of the slab's per-particle shell fractions (bounds their memory)
+
 
 @dataclass
 class RDF:
@@ -34,8 +37,23 @@ class RDF:
     n_frames: int
 
 
+def _check_box(box: dict) -> None:
+    """The box's edge lengths Lx, Ly, Lz must be finite and > 0, its tilts and origin finite."""
+    if not isinstance(box, dict):
+        raise ValueError(f"box must be a dict with Lx, Ly, Lz (and optional tilts xy, xz, yz), got {type(box).__name__}")
+    for key in ("Lx", "Ly", "Lz"):
+        if key not in box:
+            raise ValueError(f"box has no {key!r}: it needs Lx, Ly, Lz (and optional tilts xy, xz, yz)")
+        if not (np.isfinite(box[key]) and box[key] > 0):
+            raise ValueError(f"box {key} must be finite and > 0, got {box[key]!r}")
+    for key in ("xy", "xz", "yz", "xlo", "ylo", "zlo"):
+        if not np.isfinite(box.get(key, 0.0)):
+            raise ValueError(f"box {key} must be finite, got {box[key]!r}")
+
+
 def _cell(box: dict) -> tuple[NDArray, NDArray]:
-    """Cell matrix (rows a, b, c) and origin of a LAMMPS-style box dict."""
+    """Cell matrix (rows a, b, c) and origin of a LAMMPS-style box dict (checked by :func:`_check_box`)."""
+    _check_box(box)
     H = np.array([[box["Lx"], 0.0, 0.0], [box.get("xy", 0.0), box["Ly"], 0.0],
                   [box.get("xz", 0.0), box.get("yz", 0.0), box["Lz"]]])
     origin = np.array([box.get("xlo", 0.0), box.get("ylo", 0.0), box.get("zlo", 0.0)])
@@ -78,7 +96,8 @@ def _ghosts(pos: NDArray, box: dict, r_max: float) -> NDArray:
     widths = vol / np.linalg.norm(np.cross(H[[1, 2, 0]], H[[2, 0, 1]]), axis=1)
     periodic = np.array(box.get("periodic", (True, True, True)))
     if np.any(2 * r_max > widths[periodic]):
-        raise ValueError("r_max must be at most half the perpendicular widths of the periodic box")
+        raise ValueError(f"r_max = {r_max:g} is more than half the smallest perpendicular width "
+                         f"{widths[periodic].min():g} of the periodic box")
     w = r_max / widths
     out = []
     offs = [(-1, 0, 1) if p else (0,) for p in periodic]
@@ -109,6 +128,66 @@ def pair_distances(pos: ArrayLike, box: dict, r_max: float) -> tuple[NDArray, ND
     return np.concatenate([d_in, d_out]), np.concatenate([np.full(len(d_in), 2.0), np.ones(len(d_out))])
 
 
+def _as_frames(frames: ArrayLike | list) -> list[NDArray]:
+    """One (N, 3) array, an (F, N, 3) array, or a list of (N_f, 3) arrays -> a non-empty list of frames."""
+    if isinstance(frames, (list, tuple)) and len(frames) > 0 and np.ndim(frames[0]) == 2:
+        out = [np.asarray(f, dtype=float) for f in frames]  # frames may hold different numbers of particles
+    else:
+        arr = np.asarray(frames, dtype=float)
+        out = [arr] if arr.ndim == 2 else list(arr) if arr.ndim == 3 else []
+        if arr.ndim not in (2, 3) and arr.size > 0:
+            raise ValueError(f"frames must be an (N, 3) array or a list of them, got shape {arr.shape}")
+    if not out:
+        raise ValueError("frames is empty: g(r) needs at least one frame")
+    return out
+
+
+def _as_boxes(box: dict | list[dict], n_frames: int) -> list[dict]:
+    """One box for all frames, or exactly one per frame."""
+    if not isinstance(box, (list, tuple)):
+        return [box] * n_frames
+    if len(box) != n_frames:
+        raise ValueError(f"box is a list of {len(box)} boxes for {n_frames} frames: give one box, or one per frame")
+    return list(box)
+
+
+def _bins(r_max: float, dr: float) -> NDArray:
+    """Edges 0, dr, 2 dr, ... up to r_max (rounded to a multiple of dr), at most MAX_BINS bins."""
+    if not (np.isfinite(dr) and dr > 0):
+        raise ValueError(f"dr must be finite and > 0, got {dr!r}")
+    if not (np.isfinite(r_max) and r_max > 0):
+        raise ValueError(f"r_max must be finite and > 0, got {r_max!r}")
+    if dr > r_max:
+        raise ValueError(f"dr = {dr:g} is larger than r_max = {r_max:g}: no bins")
+    if r_max / dr > MAX_BINS:
+        raise ValueError(f"r_max / dr = {r_max:g} / {dr:g} = {r_max / dr:.3g} bins (more than MAX_BINS = {MAX_BINS}): "
+                         "use a larger dr")
+    return np.arange(0.0, r_max + 0.5 * dr, dr)
+
+
+def _check_slab(slab: tuple[float, float]) -> tuple[float, float]:
+    """``slab`` as finite (z_lo, z_hi) with z_hi > z_lo."""
+    try:
+        z_lo, z_hi = (float(v) for v in slab)
+    except (TypeError, ValueError):
+        raise ValueError(f"slab must be (z_lo, z_hi), got {slab!r}") from None
+    if not (np.isfinite(z_lo) and np.isfinite(z_hi) and z_hi > z_lo):
+        raise ValueError(f"slab must be (z_lo, z_hi) finite with z_hi > z_lo, got {slab!r}")
+    return z_lo, z_hi
+
+
+def _slab_shell_fraction(z: NDArray, r: NDArray, z_lo: float, z_hi: float) -> NDArray:
+    """Sum over particles at heights ``z`` of the fraction of the sphere of radius r (per bin) inside the slab:
+    (min(z_hi, z_i + r) - max(z_lo, z_i - r)) / 2r (hat-box theorem), in blocks of bounded memory."""
+    total = np.zeros(len(r))
+    step = max(_BLOCK // len(r), 1)
+    for i in range(0, len(z), step):
+        zi = z[i : i + step, None]
+        frac = (np.minimum(z_hi, zi + r) - np.maximum(z_lo, zi - r)) / (2 * r)
+        total += np.clip(frac, 0, 1).sum(axis=0)
+    return total
+
+
 def compute(
     frames: ArrayLike | list,
     box: dict | list[dict],
@@ -118,14 +197,18 @@ def compute(
     slab: tuple[float, float] | None = None,
 ) -> RDF:
     """g(r) of one (N, 3) array of positions, or time-averaged over a list of frames (with one box or a
-    box per frame).  ``slab=(z_lo, z_hi)`` selects the chute normalisation (periodic in x and y only)."""
+    box per frame).  ``slab=(z_lo, z_hi)`` selects the chute normalisation (periodic in x and y only).
+
+    Raises ValueError for: no frames; a list of boxes not one per frame; a box length Lx, Ly or Lz not finite
+    and > 0; r_max or dr not finite and > 0, dr > r_max, more than MAX_BINS bins, or r_max above half a
+    periodic width; a slab whose z range does not hold every particle; a frame of fewer than two particles or
+    with particles outside its box."""
     if shell not in ("paper", "exact"):
         raise ValueError("shell must be 'paper' or 'exact'")
-    if not (np.isfinite(dr) and dr > 0):
-        raise ValueError(f"dr must be finite and > 0, got {dr!r}")
-    frames = [np.asarray(frames, float)] if np.ndim(frames) == 2 else [np.asarray(f, float) for f in frames]
-    boxes = box if isinstance(box, list) else [box] * len(frames)
-    edges = np.arange(0.0, r_max + 0.5 * dr, dr)
+    edges = _bins(r_max, dr)
+    frames = _as_frames(frames)
+    boxes = _as_boxes(box, len(frames))
+    z_lo, z_hi = _check_slab(slab) if slab is not None else (None, None)
     centres = 0.5 * (edges[1:] + edges[:-1])
     if shell == "exact":
         shell_vol = 4 / 3 * np.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
@@ -133,9 +216,9 @@ def compute(
         shell_vol = 4 * np.pi * centres**2 * dr
     counts = np.zeros(len(centres))
     ideal = np.zeros(len(centres))
-    for pos, bx in zip(frames, boxes):
+    for n, (pos, bx) in enumerate(zip(frames, boxes)):
         if len(pos) < 2:
-            raise ValueError("need at least two particles for g(r)")
+            raise ValueError(f"frame {n}: need at least two particles for g(r), got {len(pos)}")
         if slab is not None:
             bx = dict(bx, periodic=(True, True, False))
         d, w = pair_distances(pos, bx, float(edges[-1]))
@@ -147,13 +230,12 @@ def compute(
             V = bx["Lx"] * bx["Ly"] * bx["Lz"]
             ideal += N * (N - 1) / V * shell_vol
         else:
-            z_lo, z_hi = slab
-            if not z_hi > z_lo:
-                raise ValueError("slab must be (z_lo, z_hi) with z_hi > z_lo")
+            zmin, zmax = pos[:, 2].min(), pos[:, 2].max()
+            if zmin < z_lo or zmax > z_hi:
+                raise ValueError(f"slab = ({z_lo:g}, {z_hi:g}) does not hold the particles of frame {n} "
+                                 f"(z from {zmin:g} to {zmax:g})")
             V = bx["Lx"] * bx["Ly"] * (z_hi - z_lo)
-            zi = pos[:, 2][:, None]
-            frac = (np.minimum(z_hi, zi + centres) - np.maximum(z_lo, zi - centres)) / (2 * centres)
-            ideal += (N - 1) / V * shell_vol * np.clip(frac, 0, 1).sum(axis=0)
+            ideal += (N - 1) / V * shell_vol * _slab_shell_fraction(pos[:, 2], centres, z_lo, z_hi)
     g = np.zeros_like(counts)
     np.divide(counts, ideal, out=g, where=ideal > 0)
     return RDF(centres, edges, g, counts, len(frames))

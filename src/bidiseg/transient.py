@@ -27,17 +27,57 @@ from .model import Flux, mean_diameter
 
 __all__ = ["TransientSolution", "solve", "graded_faces", "bagnold_shear_rate"]
 
+#: bounds on the work an argument can ask for: cells of the graded grid, stored values len(t) x cells, and
+#: right-hand-side evaluations x cells (~50 s at the ~0.25 us per cell evaluation measured here; the stiffest
+#: problem of the tests uses 1.2e7)
+MAX_CELLS = 20_000
+MAX_OUTPUT = 10_000_000
+WORK_BUDGET = 2e8
+
+
+class _OverBudgetError(Exception):
+    """Raised inside the right-hand side when the integrator has used up WORK_BUDGET."""
+
+
+def _positive(name: str, value: float) -> float:
+    """``value`` as a float, or ValueError naming ``name`` if it is not finite and > 0."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
+    if not (np.isfinite(x) and x > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return x
+
 
 def bagnold_shear_rate(z: NDArray, h: float) -> NDArray:
     """Bagnold shear rate, ``gammadot = (1 - z/h)^(1/2)`` (time in units of the basal shear time)."""
     return np.sqrt(np.clip(1.0 - z / h, 0.0, None))
 
 
+def _graded_cell_count(n_cells: int, grading: float, zeta_min: float) -> float:
+    """Cells :func:`graded_faces` makes: a uniform part up to 1 - zeta = 1/(n_cells grading), then a geometric part
+    shrinking 1 - zeta by (1 - grading) per cell down to zeta_min."""
+    top = min(1.0, 1.0 / (n_cells * grading))
+    return max(n_cells * (1.0 - top), 0.0) + np.log(max(top / zeta_min, 1.0)) / -np.log1p(-grading) + 1
+
+
 def graded_faces(h: float, n_cells: int = 200, grading: float = 0.05, zeta_min: float = 1e-7) -> NDArray:
     """Cell faces on [0, h]: uniform spacing h/n_cells, refined so dz <= grading (h - z) near the surface,
-    down to a top cell of relative thickness ~zeta_min."""
-    if n_cells < 4 or not (0 < grading < 1):
-        raise ValueError("n_cells must be >= 4 and grading in (0, 1)")
+    down to a top cell of relative thickness ~zeta_min.  Raises ValueError for a grid of more than MAX_CELLS."""
+    h = _positive("h", h)
+    if not (isinstance(n_cells, (int, np.integer)) or (isinstance(n_cells, float) and n_cells.is_integer())):
+        raise ValueError(f"n_cells must be an integer, got {n_cells!r}")
+    if not 4 <= n_cells <= MAX_CELLS:
+        raise ValueError(f"n_cells must be in [4, {MAX_CELLS}], got {n_cells!r}")
+    if not (np.isfinite(grading) and 0 < grading < 1):
+        raise ValueError(f"grading must be in (0, 1), got {grading!r}")
+    if not (np.isfinite(zeta_min) and 0 < zeta_min < 1):
+        raise ValueError(f"zeta_min must be in (0, 1), got {zeta_min!r}")
+    cells = _graded_cell_count(int(n_cells), grading, zeta_min)
+    if cells > MAX_CELLS:
+        raise ValueError(f"grading = {grading!r} with n_cells = {n_cells} and zeta_min = {zeta_min!r} makes "
+                         f"~{cells:.3g} cells (more than MAX_CELLS = {MAX_CELLS}): use fewer n_cells or a larger grading")
     faces = [0.0]
     zeta = 0.0
     while 1.0 - zeta > zeta_min:
@@ -61,6 +101,40 @@ class TransientSolution:
         return float(np.max(np.abs(self.mass - self.mass[0])) / abs(self.mass[0]))
 
 
+def _initial_state(phi0: ArrayLike | Callable[[NDArray], NDArray], zc: NDArray) -> NDArray:
+    """phi0 at the cell centres ``zc``: finite, within [0, 1], and holding both species (0 < phibar < 1)."""
+    y0 = np.asarray(phi0(zc) if callable(phi0) else phi0, dtype=float)
+    if y0.shape != zc.shape:
+        raise ValueError(f"phi0 must have one value per cell ({len(zc)}), got shape {y0.shape}")
+    if not np.all(np.isfinite(y0)) or np.any(y0 < 0) or np.any(y0 > 1):
+        raise ValueError("phi0 must be finite and within [0, 1]")
+    if np.all(y0 == 0) or np.all(y0 == 1):  # depth-mean phibar = sum(dz phi0) / h is 0 or 1
+        raise ValueError(f"phi0 has depth-mean phibar = {y0[0]:g}: one species only, phibar must be in (0, 1)")
+    return y0
+
+
+def _check_flux(f: Flux) -> None:
+    """f and its derivative must be finite on [0, 1] (they are evaluated at face values within it)."""
+    phi = np.linspace(0.0, 1.0, 65)
+    try:
+        ok = np.all(np.isfinite(f(phi))) and np.all(np.isfinite(f.derivative(phi)))
+    except (AttributeError, TypeError) as err:
+        raise ValueError(f"f must be a Flux (callable with .derivative), got {f!r}: {err}") from None
+    if not ok:
+        raise ValueError(f"f = {f!r} is not finite on [0, 1]")
+
+
+def _shear_rate(gammadot: Callable[[NDArray, float], NDArray], zf: NDArray, h: float) -> NDArray:
+    """gammadot at the interior faces ``zf``: finite and > 0 (a zero or negative rate makes D <= 0, ill-posed)."""
+    gd = np.broadcast_to(np.asarray(gammadot(zf, h), dtype=float), zf.shape)
+    bad = ~(np.isfinite(gd) & (gd > 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"the shear rate gammadot(z, h) must be finite and > 0 at every interior face, got "
+                         f"{gd[i]:g} at z = {zf[i]:g} ({int(bad.sum())} of {len(zf)} faces)")
+    return np.array(gd)
+
+
 def solve(
     f: Flux,
     phi0: ArrayLike | Callable[[NDArray], NDArray],
@@ -77,31 +151,42 @@ def solve(
     """Integrate (4.8)-(4.9) from ``phi0`` (values at the cell centres, or a callable of z) to each time in ``t``.
 
     ``R`` = d^l/d^s enters through the mean diameter (5.9); lengths are in d^s.  ``gammadot(z, h)``
-    defaults to :func:`bagnold_shear_rate`.  Raises RuntimeError if the integrator fails.
+    defaults to :func:`bagnold_shear_rate`.
+
+    Raises ValueError, naming the argument, for: h, D0, rtol or atol not finite and > 0; R < 1; t not a finite
+    increasing array of times >= 0 ending after 0, or asking for more than MAX_OUTPUT stored values; a grid of
+    more than MAX_CELLS cells; phi0 outside [0, 1] or with depth-mean phibar not in (0, 1); f not finite on
+    [0, 1]; a shear rate gammadot(z, h) not finite and > 0 at every interior face.  Raises RuntimeError if the
+    integrator fails or needs more than WORK_BUDGET right-hand-side cell evaluations.
     """
-    if not (np.isfinite(h) and h > 0):
-        raise ValueError(f"h must be finite and > 0, got {h!r}")
-    if not (np.isfinite(D0) and D0 > 0):
-        raise ValueError(f"D0 must be finite and > 0, got {D0!r}")
+    h, D0, rtol, atol = (_positive(k, v) for k, v in (("h", h), ("D0", D0), ("rtol", rtol), ("atol", atol)))
     if not (np.isfinite(R) and R >= 1):
         raise ValueError(f"R must be finite and >= 1, got {R!r}")
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) <= 0) or t[0] < 0 or not np.all(np.isfinite(t)):
         raise ValueError("t must be a finite, strictly increasing 1-D array of times >= 0")
+    if t[-1] <= 0:
+        raise ValueError(f"t must end at a time > 0, got t = {t.tolist()}")
     faces = graded_faces(h, n_cells, grading)
     zc = 0.5 * (faces[1:] + faces[:-1])
     dz = np.diff(faces)
-    y0 = np.asarray(phi0(zc) if callable(phi0) else phi0, dtype=float)
-    if y0.shape != zc.shape:
-        raise ValueError(f"phi0 must have one value per cell ({len(zc)}), got shape {y0.shape}")
-    if not np.all(np.isfinite(y0)) or np.any(y0 < 0) or np.any(y0 > 1):
-        raise ValueError("phi0 must be finite and within [0, 1]")
-    gd = (gammadot or bagnold_shear_rate)(faces[1:-1], h)
+    if len(t) * len(zc) > MAX_OUTPUT:
+        raise ValueError(f"t has {len(t)} times x {len(zc)} cells = {len(t) * len(zc):.3g} stored values "
+                         f"(more than MAX_OUTPUT = {MAX_OUTPUT:.0e}): ask for fewer output times")
+    y0 = _initial_state(phi0, zc)
+    _check_flux(f)
     zf = faces[1:-1]
+    gd = _shear_rate(gammadot or bagnold_shear_rate, zf, h)
     dzc = np.diff(zc)
     seg_coef = -gd / (h - zf)  # F = seg_coef * dbar^2 f(phi)
+    max_nfev = max(int(WORK_BUDGET / len(zc)), 1)
+    nfev = 0
 
     def rhs(_t: float, y: NDArray) -> NDArray:
+        nonlocal nfev
+        nfev += 1
+        if nfev > max_nfev:
+            raise _OverBudgetError(_t)
         phi_f = 0.5 * (y[1:] + y[:-1])
         dbar2 = mean_diameter(phi_f, 1.0, R) ** 2
         J = seg_coef * dbar2 * f(phi_f) - D0 * gd * dbar2 * np.diff(y) / dzc
@@ -129,8 +214,13 @@ def solve(
         return diags([lower, main, upper], [-1, 0, 1], format="csc")
 
     t_span = (0.0 if t[0] > 0 else t[0], t[-1])
-    sol = solve_ivp(rhs, t_span, y0, method="BDF", t_eval=t, rtol=rtol, atol=atol, jac=jac)
-    if sol.status != 0:
+    try:
+        sol = solve_ivp(rhs, t_span, y0, method="BDF", t_eval=t, rtol=rtol, atol=atol, jac=jac)
+    except _OverBudgetError as stop:
+        raise RuntimeError(f"transient: BDF gave up at t = {stop.args[0]:.3g} < t_end = {t[-1]:g} after {max_nfev} "
+                           f"right-hand-side evaluations on {len(zc)} cells (WORK_BUDGET = {WORK_BUDGET:.0e}): "
+                           "the problem is too stiff or ill-posed for these arguments") from None
+    if not sol.success or sol.status != 0:
         raise RuntimeError(f"transient: BDF integration failed: {sol.message}")
     phi = sol.y.T
     if not np.all(np.isfinite(phi)):

@@ -3,6 +3,8 @@
 The registry (file names and checksums) is read from the record through pooch's Zenodo repository
 class, with a 5 s timeout on every request; downloads go to a temporary file that replaces the cached
 copy only after its checksum matches, so a bad or truncated download never leaves a partial file.
+A file already in the cache is read by :func:`cached` without any network access, checked against
+``KNOWN_HASHES`` when its checksum is pinned there.
 
 Expected layout (unverified here: these machines have no internet).  The loader names each file it needs
 and fails with that name when the record differs:
@@ -19,9 +21,14 @@ import numpy as np
 import xarray as xr
 
 from .. import __version__
+from .store import HashMismatchError
 
 DOI = "10.5281/zenodo.17910940"
 TIMEOUT = 5.0
+#: pinned checksums of the record's files (pooch form, "md5:<hex>" as the record's API lists them): a cached
+#: copy is verified against them offline, and a download must match them.  Empty until read from the record
+#: (these machines have no internet); a file not listed here is checked against the record when downloaded only.
+KNOWN_HASHES: dict[str, str] = {}
 HINT = ("use the archive shipped in data/ (`bidiseg data list`) or regenerate the data with LAMMPS "
         "(`bidiseg regenerate SCENE --tier laptop`)")
 
@@ -40,8 +47,26 @@ def expected_file(name: str, R: float, theta: float) -> str:
     return f"phi_s_R{R:g}_theta{theta:g}.csv"
 
 
+def cached(fname: str) -> Path | None:
+    """The cached copy of ``fname`` (no network access), or None if there is none.
+
+    Raises HashMismatchError if ``KNOWN_HASHES`` pins a checksum the copy does not match."""
+    import pooch
+
+    path = cache_dir() / fname
+    if not path.is_file():
+        return None
+    known = KNOWN_HASHES.get(fname)
+    if known is not None and not pooch.hashes.hash_matches(str(path), known):
+        algorithm = known.split(":")[0] if ":" in known else "sha256"
+        raise HashMismatchError(f"{path}: {algorithm} {pooch.file_hash(str(path), alg=algorithm)} does not match the "
+                                f"known hash {known}; delete it, or load with source='zenodo' to download it again")
+    return path
+
+
 def fetch(fname: str, progressbar: bool = True, timeout: float = TIMEOUT) -> Path:
-    """Download one file of the record (or take it from the cache), checksum-verified."""
+    """Download one file of the record (or take it from the cache after checking the record), checksum-verified
+    against ``KNOWN_HASHES`` if pinned there, else against the record."""
     import pooch
     import requests
 
@@ -54,6 +79,7 @@ def fetch(fname: str, progressbar: bool = True, timeout: float = TIMEOUT) -> Pat
         if fname not in p.registry:
             raise FileNotFoundError(f"Zenodo record doi:{DOI} has no file {fname!r} (it holds {sorted(p.registry)}); "
                                     "the archive layout differs from what bidiseg.data.zenodo expects")
+        p.registry[fname] = KNOWN_HASHES.get(fname, p.registry[fname])
         return Path(p.fetch(fname, downloader=pooch.DOIDownloader(progressbar=progressbar, timeout=timeout)))
     except (TimeoutError, requests.exceptions.ConnectionError, requests.exceptions.Timeout) as err:
         raise ConnectionError(f"cannot reach Zenodo (doi:{DOI}): {err.__class__.__name__}; {HINT}") from err
