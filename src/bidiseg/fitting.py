@@ -4,6 +4,15 @@
 the model steady state (5.15) and the DEM profile at points spaced 3 d^s (R = 3) or 5 d^s (R = 6), first
 by Nelder–Mead (MATLAB's fminsearch) and then polished by a gradient method (trust-region least squares),
 whose Jacobian gives the standard errors.  Optional residual bootstrap gives percentile intervals.
+
+The paper's spacing rule is "each point separated by more than one coarse-graining width": with c = 0.8 d^l
+that is 3 d^s at R = 3 (c = 2.4 d^s) and 5 d^s at R = 6 (c = 4.8 d^s), the smallest whole number of d^s
+above c.  :func:`default_spacing` applies the same rule to any c (``attrs["c"]``), so profiles at other R or
+other widths need no ``spacing=``.
+
+A fit is reported as failed (``success`` False, ``message`` saying why, parameters NaN) without being run when
+the data cannot determine the flux: phi^s outside [0, 1] (not a concentration), or every profile flat (no
+segregation: any A -> 0 fits, and phi_n is undetermined).
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ from .model import Flux, flux_from_params
 from .steady import Solver
 
 __all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms", "surface_mismatch",
-           "PARAM_NAMES"]
+           "PARAM_NAMES", "default_spacing", "FLAT_TOL"]
 
 PARAM_NAMES = {"cubic": ("A", "phi_n"), "quintic": ("B1", "B2", "B3", "B4"), "quadratic": ("A",)}
 _DEFAULT_X0 = {
@@ -58,6 +67,7 @@ class FitResult:
     nelder_mead: dict[str, float]
     points: FitPoints
     bootstrap: dict[str, tuple[float, float]] = field(default_factory=dict)
+    message: str = ""  # why the fit failed (empty when it succeeded)
 
     @property
     def flux(self) -> Flux:
@@ -101,6 +111,54 @@ def fit_points(ds: xr.Dataset, spacing: float) -> FitPoints:
     return FitPoints(np.asarray(pbs, float), np.asarray(hs, float), Z, P)
 
 
+#: a profile whose phi^s varies by less than this over its fit points is flat (no segregation to fit)
+FLAT_TOL = 0.01
+#: how far beyond [0, 1] a phi^s may stray and still be a noisy concentration (sampling noise ~0.01)
+RANGE_TOL = 0.05
+
+
+def default_spacing(ds: xr.Dataset) -> float:
+    """The paper's fit-point spacing (§6): the smallest whole number of d^s larger than the coarse-graining width
+    ``attrs["c"]`` (3 d^s for c = 2.4 d^s, 5 d^s for c = 4.8 d^s); without ``c``, Table 1's spacing for R = 3, 6.
+
+    Raises
+    ------
+    ValueError
+        If ``ds`` has no usable ``c`` and its ``R`` is not 3 or 6.
+    """
+    c = ds.attrs.get("c")
+    if c is not None and np.isfinite(float(c)) and float(c) > 0:
+        return float(np.floor(float(c)) + 1.0)
+    R = ds.attrs.get("R")
+    if R is None or R not in paper.FIT_SPACING:
+        raise ValueError("give spacing= (the dataset has no attrs['c'] and no attrs['R'] in 3 or 6 to take the "
+                         "paper's spacing from)")
+    return paper.FIT_SPACING[R]
+
+
+def _unfittable(pts: FitPoints) -> str:
+    """Why these fit points cannot determine a flux ("" if they can)."""
+    data = np.concatenate(pts.phi)
+    outside = (data < -RANGE_TOL) | (data > 1 + RANGE_TOL)
+    if outside.any():
+        return (f"phi_s outside [0, 1] (by more than {RANGE_TOL}) at {int(outside.sum())} of {len(data)} fit points "
+                f"(range {data.min():.3g} to "
+                f"{data.max():.3g}): not a concentration")
+    spread = max(float(np.ptp(p)) if len(p) else 0.0 for p in pts.phi)
+    if spread < FLAT_TOL:
+        return (f"every profile is flat (phi_s varies by at most {spread:.2g} < {FLAT_TOL} over its fit points): no "
+                "segregation to fit, phi_n (and A) undetermined")
+    return ""
+
+
+def _failed(flux: str, pts: FitPoints, D0: float, message: str) -> FitResult:
+    names = PARAM_NAMES[flux]
+    nan = dict.fromkeys(names, float("nan"))
+    return FitResult(flux_kind=flux, params=dict(nan), stderr=dict(nan), cov=np.full((len(names),) * 2, np.nan),
+                     rss=float("nan"), n=pts.n, D0=D0, success=False, nfev=0, nelder_mead=dict(nan), points=pts,
+                     message=message)
+
+
 def _model(kind: str, x: NDArray, pts: FitPoints, D0: float) -> NDArray:
     params = dict(zip(PARAM_NAMES[kind], map(float, x)))
     return np.concatenate(Solver(flux_from_params(kind, params), D0).profiles(pts.phibar, pts.z, pts.h))
@@ -122,16 +180,24 @@ def fit_profiles(
     """Fit ``flux`` ("cubic" 5.13 or "quintic" 5.14) to every profile in ``ds`` at once.
 
     ``ds`` holds ``phi_s(phibar, z)`` (NaN where there is no data), ``h(phibar)`` and, for the default
-    spacing, ``attrs["R"]`` (3 d^s at R = 3, 5 d^s at R = 6, as in §6).
+    spacing (:func:`default_spacing`), ``attrs["c"]`` or ``attrs["R"]`` (3 d^s at R = 3, 5 d^s at R = 6, as
+    in §6).  Data that cannot determine the flux (phi^s outside [0, 1], every profile flat) give a result with
+    ``success`` False and the reason in ``message``, without fitting.
     """
     if flux not in PARAM_NAMES:
         raise ValueError(f"flux must be one of {sorted(PARAM_NAMES)}, got {flux!r}")
+    if not (np.isfinite(D0) and D0 > 0):
+        raise ValueError(f"D0 must be finite and > 0, got {D0!r}")
     if spacing is None:
-        R = ds.attrs.get("R")
-        if R is None or R not in paper.FIT_SPACING:
-            raise ValueError("give spacing= (no attrs['R'] in 3 or 6 to take the paper's spacing from)")
-        spacing = paper.FIT_SPACING[R]
+        spacing = default_spacing(ds)
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be finite and > 0, got {spacing!r}")
     pts = fit_points(ds, spacing)
+    if pts.n == 0:
+        raise ValueError("no fit points: phi_s has no finite value with 0 <= z < h")
+    why = _unfittable(pts)
+    if why:
+        return _failed(flux, pts, D0, why)
     data = np.concatenate(pts.phi)
     names = PARAM_NAMES[flux]
     start = dict(_DEFAULT_X0[flux])
@@ -156,7 +222,9 @@ def fit_profiles(
     lsq = least_squares(lambda x: _residuals(flux, x, pts, data, D0), x_nm, method="trf", bounds=(lower, np.inf),
                         xtol=1e-14, ftol=1e-15, gtol=1e-15, diff_step=1e-7)
     if lsq.status <= 0:
-        raise RuntimeError(f"fit_profiles: least squares failed: {lsq.message}")
+        last = ", ".join(f"{k} = {v:.3g}" for k, v in zip(names, lsq.x))
+        raise RuntimeError(f"fit_profiles: least squares did not converge ({lsq.message} after {lsq.nfev} evaluations; "
+                           f"last iterate {last}): the parameters are not determined by these profiles")
     x = lsq.x
     r = lsq.fun
     n, p = len(r), len(x)
@@ -174,10 +242,24 @@ def fit_profiles(
         nfev=int(nm.nfev + lsq.nfev),
         nelder_mead=dict(zip(names, map(float, nm.x))),
         points=pts,
+        message="" if lsq.success and nm.success else f"not converged: {nm.message}; {lsq.message}",
     )
+    _check_strength(res)
     if bootstrap:
         res.bootstrap = _bootstrap(flux, x, pts, data, r, D0, bootstrap, seed)
     return res
+
+
+def _check_strength(res: FitResult) -> None:
+    """Mark ``res`` failed when its segregation strength (A, or B1 of the quintic) is within two standard errors of
+    zero: the profiles show no segregation the fit can resolve, and the neutral concentration is undetermined."""
+    key = "B1" if res.flux_kind == "quintic" else "A"
+    a, s = res.params[key], res.stderr[key]
+    if not a > 2 * s:
+        res.success = False
+        neutral = {"cubic": "phi_n", "quintic": "B2"}.get(res.flux_kind, "the flux")
+        res.message = (f"no resolved segregation: {key} = {a:.3g} +- {s:.2g} is within two standard errors of 0, so "
+                       f"{neutral} is undetermined")
 
 
 #: smallest singular value of the parameter-scaled Jacobian, relative to the largest, below which a fit's
@@ -191,7 +273,7 @@ def _covariance(J: NDArray, x: NDArray, s2: float, names: list[str]) -> NDArray:
     scale = np.where(x != 0, np.abs(x), 1.0)
     U, sv, Vt = np.linalg.svd(J * scale, full_matrices=False)
     if sv[-1] <= IDENTIFIABLE_RCOND * sv[0]:
-        worst = dict(zip(names, np.round(Vt[-1], 3)))
+        worst = dict(zip(names, np.round(Vt[-1], 3).tolist()))
         raise RuntimeError(f"fit_profiles: parameters not identifiable from these profiles (scaled Jacobian "
                            f"condition {sv[0] / sv[-1]:.1e}; the flat direction is {worst})")
     cov_scaled = s2 * (Vt.T / sv**2) @ Vt
@@ -217,7 +299,10 @@ def _bootstrap(kind, x, pts, data, resid, D0, B, seed) -> dict[str, tuple[float,
 def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz: float = 1.0) -> NDArray[np.float64]:
     """The flux read off a steady profile, (6.1): ``f = -D0 (h - z) dphi/dz``, with the centred
     difference (6.2) of step ``dz`` (d^s in the paper), interpolating phi at z +- dz.  NaN where z +- dz
-    leaves the data."""
+    leaves the data.
+
+    ``z`` must be increasing and the data (finite ``phi_s``) must lie at z <= h: above the free surface
+    (h - z) changes sign and (6.1) has no meaning.  NaN in ``phi_s`` is no data (e.g. the grid above h)."""
     z = np.asarray(z, dtype=float)
     phi_s = np.asarray(phi_s, dtype=float)
     if z.shape != phi_s.shape or z.ndim != 1:
@@ -226,6 +311,13 @@ def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz:
         raise ValueError(f"h must be finite and > 0, got {h!r}")
     if not (np.isfinite(dz) and dz > 0):
         raise ValueError(f"dz must be finite and > 0, got {dz!r}")
+    if not (np.isfinite(D0) and D0 > 0):
+        raise ValueError(f"D0 must be finite and > 0, got {D0!r}")
+    if not np.all(np.isfinite(z)) or np.any(np.diff(z) <= 0):
+        raise ValueError("z must be finite and strictly increasing (sort the profile by height)")
+    above = np.isfinite(phi_s) & (z > h)
+    if above.any():
+        raise ValueError(f"z must not exceed h = {h:g} where phi_s is given (data at z up to {z[above].max():g})")
     ok = np.isfinite(phi_s)
     zs, ps = z[ok], phi_s[ok]
     up = np.interp(z + dz, zs, ps, left=np.nan, right=np.nan)

@@ -75,6 +75,9 @@ SCHEMAS: dict[str, dict] = {
 
 PROVENANCE_COMMON = ["source", "bidiseg_version"]
 PROVENANCE_REGENERATED = ["scene", "tier", "lammps_version", "deck_hash", "seeds", "ranks", "threads"]
+#: data coarse-grained from a user's own dumps (``bidiseg cg``): the input files and their SHA-256s, as JSON
+PROVENANCE_USER = ["inputs"]
+SOURCES = ("zenodo", "regenerated", "user")
 
 
 class SchemaError(ValueError):
@@ -104,12 +107,12 @@ def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
     for a in sch["attrs"] + PROVENANCE_COMMON:
         if a not in ds.attrs:
             raise SchemaError(f"{name}: missing attribute {a!r}")
-    if ds.attrs["source"] not in ("zenodo", "regenerated"):
-        raise SchemaError(f"{name}: attribute 'source' must be 'zenodo' or 'regenerated', got {ds.attrs['source']!r}")
-    if ds.attrs["source"] == "regenerated":
-        for a in PROVENANCE_REGENERATED:
-            if a not in ds.attrs:
-                raise SchemaError(f"{name}: regenerated data must carry provenance attribute {a!r}")
+    if ds.attrs["source"] not in SOURCES:
+        raise SchemaError(f"{name}: attribute 'source' must be one of {', '.join(SOURCES)}, got {ds.attrs['source']!r}")
+    required = {"regenerated": PROVENANCE_REGENERATED, "user": PROVENANCE_USER}.get(ds.attrs["source"], [])
+    for a in required:
+        if a not in ds.attrs:
+            raise SchemaError(f"{name}: {ds.attrs['source']} data must carry provenance attribute {a!r}")
     return ds
 
 
