@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import ctypes
 import os
+import shlex
 import shutil
+import string
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -51,12 +53,92 @@ def mpiexec() -> str:
     return found
 
 
-def launch_line(ranks: int, module_args: list[str]) -> list[str]:
+#: environment variable holding a launcher template (``--launcher`` wins over it)
+LAUNCHER_ENV = "BIDISEG_LAUNCHER"
+
+#: the placeholders a launcher template may use
+LAUNCHER_FIELDS = ("ranks", "threads")
+
+
+def check_launcher(template: str, name: str = "--launcher") -> list[str]:
+    """Split a launcher template into words (``shlex``, no shell) and check its placeholders.
+
+    Parameters
+    ----------
+    template : str
+        A command prefix such as ``"srun -n {ranks} -c {threads}"``; only ``{ranks}`` and ``{threads}`` may appear.
+    name : str
+        Where the template came from (``--launcher`` or ``BIDISEG_LAUNCHER``), for the error message.
+
+    Returns
+    -------
+    list of str
+        The words of the template, placeholders not yet filled in.
+
+    Raises
+    ------
+    ValueError
+        One line naming ``name``: unbalanced quotes, an empty template, or a placeholder other than
+        ``{ranks}`` / ``{threads}`` (or one with a format spec).
+    """
+    try:
+        words = shlex.split(template)
+    except ValueError as err:
+        raise ValueError(f"{name} {template!r}: {err}") from None
+    if not words:
+        raise ValueError(f"{name} is empty: give a command prefix such as 'srun -n {{ranks}}'")
+    allowed = ", ".join("{" + f + "}" for f in LAUNCHER_FIELDS)
+    for word in words:
+        try:
+            fields = [(f, spec, conv) for _, f, spec, conv in string.Formatter().parse(word) if f is not None]
+        except ValueError:  # a lone '{' or '}'
+            raise ValueError(f"{name} {template!r}: unbalanced brace in {word!r} (placeholders: {allowed}; "
+                             "write {{ or }} for a literal brace)") from None
+        for f, spec, conv in fields:
+            if f not in LAUNCHER_FIELDS or spec or conv:
+                written = "{" + f + ("!" + conv if conv else "") + (":" + spec if spec else "") + "}"
+                raise ValueError(f"{name} {template!r}: unknown placeholder {written} (allowed: {allowed})")
+    return words
+
+
+def resolve_launcher(flag: str | None = None) -> str | None:
+    """The launcher template in force: ``flag`` (``--launcher``) if given, else ``$BIDISEG_LAUNCHER`` if set and
+    not blank, else None (``mpiexec`` from the mpich wheel).  The template is checked (:func:`check_launcher`)."""
+    if flag is not None:
+        check_launcher(flag, "--launcher")
+        return flag
+    env = os.environ.get(LAUNCHER_ENV, "")
+    if env.strip():
+        check_launcher(env, f"{LAUNCHER_ENV} (--launcher)")
+        return env
+    return None
+
+
+def launch_line(ranks: int, module_args: list[str], launcher: str | None = None, threads: int = 1) -> list[str]:
     """The command that runs the worker: ``mpiexec -n ranks python -m bidiseg.dem.worker ...``.
 
-    The same line runs on a cluster with more ranks (``--ranks N``); with one rank no mpiexec is needed.
+    Parameters
+    ----------
+    ranks : int
+        MPI ranks; with one rank and no launcher the worker runs without mpiexec.
+    module_args : list of str
+        The worker's arguments (``RUN_DIR --threads N``).
+    launcher : str, optional
+        A launcher template (``"srun -n {ranks}"``, see :func:`check_launcher`) that replaces ``mpiexec -n ranks``;
+        its ``{ranks}`` and ``{threads}`` are filled in.  Resolve ``--launcher`` / ``BIDISEG_LAUNCHER`` with
+        :func:`resolve_launcher` first.
+    threads : int
+        OpenMP threads per rank, for ``{threads}``.
+
+    Returns
+    -------
+    list of str
+        The argument vector (no shell).
     """
     py = [sys.executable, "-m", "bidiseg.dem.worker", *module_args]
+    if launcher is not None:
+        prefix = [w.format(ranks=ranks, threads=threads) for w in check_launcher(launcher)]
+        return [*prefix, *py]
     return py if ranks == 1 else [mpiexec(), "-n", str(ranks), *py]
 
 

@@ -4,12 +4,14 @@ measured throughput, and resume after an interrupt (the worker restarts from its
 from __future__ import annotations
 
 import json
+import shlex
+import shutil
 import subprocess
 from pathlib import Path
 
 from tqdm import tqdm
 
-from .engine import environment, launch_line
+from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import InclinedPlane, Scene
 
 
@@ -30,8 +32,9 @@ def state(scene: Scene, root: Path) -> dict | None:
     return json.loads(p.read_text()) if p.exists() else None
 
 
-def _record_launch(d: Path, scene: Scene, ranks: int, threads: int) -> None:
-    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads) to provenance.json."""
+def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[str], launcher: str | None) -> None:
+    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads, the command line that
+    starts the worker and the launcher template it came from) to provenance.json."""
     import datetime
 
     from .. import __version__
@@ -43,19 +46,33 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int) -> None:
     prov["launches"].append({
         "deck_hash": deck_hash(scene), "lammps_version": lammps_version(), "bidiseg_version": __version__,
         "ranks": ranks, "threads": threads, "started": datetime.datetime.now(datetime.UTC).isoformat(),
-        "launch_line": " ".join(launch_line(ranks, [str(d), "--threads", str(threads)])),
+        "launch_line": shlex.join(cmd), "launcher": launcher,
     })
     tmp = p.with_suffix(".tmp")
     tmp.write_text(json.dumps(prov, indent=1))
     tmp.replace(p)
 
 
+def _launcher_or_none(launcher: str | None) -> str | None:
+    """The launcher template in force (``launcher``, else ``$BIDISEG_LAUNCHER``), its program found on PATH."""
+    template = resolve_launcher(launcher)
+    if template is not None:
+        program = shlex.split(template)[0]
+        if shutil.which(program) is None:
+            name = "--launcher" if launcher is not None else f"{LAUNCHER_ENV} (--launcher)"
+            raise ValueError(f"{name} {template!r}: {program!r} is not an executable on PATH")
+    return template
+
+
 def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progress: bool = True,
-               max_seconds: float | None = None) -> Path:
+               max_seconds: float | None = None, launcher: str | None = None) -> Path:
     """Run (or resume) ``scene`` under ``root``; return its run directory once the worker has finished.
 
     ``max_seconds`` stops the worker after that much wall time (its last restart survives: run again to resume).
+    ``launcher`` is a template such as ``"srun -n {ranks}"`` that starts the worker instead of ``mpiexec -n ranks``
+    (default: ``$BIDISEG_LAUNCHER`` if set; see :func:`bidiseg.dem.engine.check_launcher`).
     """
+    launcher = _launcher_or_none(launcher)  # a bad template fails before any run directory is made
     d = run_dir(scene, root)
     if not (d / "state.json").exists():
         from .checkpoint import restore
@@ -74,8 +91,8 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
     st = state(scene, root)
     if st and st.get("stage") == "done":
         return d
-    _record_launch(d, scene, ranks, threads)
-    cmd = launch_line(ranks, [str(d), "--threads", str(threads)])
+    cmd = launch_line(ranks, [str(d), "--threads", str(threads)], launcher=launcher, threads=threads)
+    _record_launch(d, scene, ranks, threads, cmd, launcher)
     total = expected_time(scene)
     bar = tqdm(total=round(total), unit="t", desc=scene.name, disable=not progress, dynamic_ncols=True)
     errlog = open(d / "worker.err", "a")
