@@ -44,18 +44,38 @@ def benchmarks(session: nox.Session) -> None:
         session.run("python", os.path.join("benchmarks", script))
 
 
+def _book_source(posargs: list[str]) -> str:
+    """The value of ``--source`` (``--source zenodo`` or ``--source=zenodo``) among the session's arguments."""
+    for i, arg in enumerate(posargs):
+        if arg.startswith("--source"):
+            value = arg.partition("=")[2] or (posargs[i + 1] if i + 1 < len(posargs) else "")
+            if value not in ("shipped", "cache", "zenodo"):
+                raise SystemExit(f"build-book: --source must be shipped, cache or zenodo, got {value!r}")
+            return value
+    return "shipped"
+
+
 @nox.session(name="build-book", python=PY)
 def build_book(session: nox.Session) -> None:
     """The HTML report (book/_build/html): executes every page; -W turns warnings and failing cells into errors.
 
     Pages read their data through bidiseg.graph: a product missing from the archive fails the build naming the
-    `bidiseg build` line that makes it; `nox -s build-book -- --regenerate` runs those simulations instead."""
+    `bidiseg build` line that makes it; `nox -s build-book -- --regenerate` runs those simulations instead.
+    `-- --source zenodo` builds from the paper's Zenodo record (BIDISEG_SOURCE, honoured by bidiseg.data.load;
+    `--source cache`: the record's files already fetched, offline) into book/_build/source-zenodo/_build/html,
+    with its own execution cache; what the record lacks is shown from data/ and said so in each page's banner."""
     _install(session)
+    source = _book_source(session.posargs)
     env = {"BIDISEG_REGENERATE": "1"} if "--regenerate" in session.posargs else {}
+    tree = "book"
+    if source != "shipped":  # its own tree and execution cache: the shipped build's cached outputs are not reused
+        env["BIDISEG_SOURCE"] = source
+        tree = os.path.join("book", "_build", f"source-{source}")
     if os.environ.get("CI"):
         # execution mode is "cache" in book/_config.yml; in CI every page runs afresh (force)
-        shutil.rmtree(os.path.join("book", "_build", ".jupyter_cache"), ignore_errors=True)
-    session.run("jupyter-book", "build", "book", "-W", "-n", "--keep-going", env=env)
+        shutil.rmtree(os.path.join(tree, "_build", ".jupyter_cache"), ignore_errors=True)
+    out = ["--path-output", tree] if tree != "book" else []
+    session.run("jupyter-book", "build", "book", *out, "-W", "-n", "--keep-going", env=env)
 
 
 @nox.session(name="book-check", python=PY)
