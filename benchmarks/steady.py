@@ -86,6 +86,8 @@ def main() -> None:
         methods.append(("shooting RK45", rtol, run))
     for tol in (1e-3, 1e-5, 1e-8):
         methods.append(("solve_bvp (s)", tol, per_profile(lambda f, pb, zs, t=tol: shooting.bvp_profile(f, pb, zs, H, tol=t))))
+    # what a user's loop costs: 36 separate steady.profile calls (solvers cached by flux and D0, issue 17)
+    methods.append(("bidiseg profile() loop", "8 nodes, tol 1e-15", per_profile(lambda f, pb, zs: steady.profile(f, pb, zs, H))))
     for nodes, tol in ((2, 1e-4), (3, 1e-7), (4, 1e-10), (8, 1e-15)):
         methods.append(("bidiseg exact", f"{nodes} nodes, tol {tol:g}", ours(nodes, tol)))
     rows = []
@@ -99,15 +101,19 @@ def main() -> None:
     eligible = [r for r in shoot if r["max_error"] <= best["max_error"]] or [min(shoot, key=lambda r: r["max_error"])]
     base = min(eligible, key=lambda r: r["seconds_36"])
     ratio = base["seconds_36"] / best["seconds_36"]
+    loop = next(r for r in rows if r["method"] == "bidiseg profile() loop")
     summary = {
         "baseline": base,
         "ours": best,
         "speed_ratio": ratio,
+        "per_call": loop,
+        "per_call_ratio": base["seconds_36"] / loop["seconds_36"],
         "note": "baseline = fastest shooting setting at equal or better accuracy, else the most accurate one "
         "(shooting never reaches ours: it stops at z = h(1 - 1e-6))",
     }
     print(f"\nspeed ratio (shooting {base['setting']}, error {base['max_error']:.1e}) / (bidiseg, error "
-          f"{best['max_error']:.1e}) = {ratio:.0f}x")
+          f"{best['max_error']:.1e}) = {ratio:.0f}x; per steady.profile call (error {loop['max_error']:.1e}): "
+          f"{summary['per_call_ratio']:.0f}x")
     write_csv(rows)
     (OUT / "steady.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
     import matplotlib
@@ -116,7 +122,8 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    for name, marker in (("shooting RK45", "o"), ("solve_bvp (s)", "s"), ("bidiseg exact", "*")):
+    for name, marker in (("shooting RK45", "o"), ("solve_bvp (s)", "s"), ("bidiseg exact", "*"),
+                         ("bidiseg profile() loop", "P")):
         rr = [r for r in rows if r["method"] == name]
         ax.loglog([r["seconds_36"] for r in rr], [max(r["max_error"], 1e-17) for r in rr], marker + "-", label=name)
     ax.set_xlabel("wall time for the 36 Table 1 profiles (s)")

@@ -1,4 +1,5 @@
-"""Command line: ``bidiseg regenerate SCENE --tier T``, ``bidiseg scenes``, ``bidiseg data ...``."""
+"""Command line: ``bidiseg regenerate SCENE --tier T``, ``bidiseg scenes``, ``bidiseg data ...``, and for your own
+LAMMPS dumps ``bidiseg cg DUMP... --out FILE.nc`` then ``bidiseg fit FILE.nc --flux cubic``."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def _regenerate(a: argparse.Namespace) -> int:
         print(f"unknown scene {a.scene!r}; `bidiseg scenes --tier {a.tier}` lists them", file=sys.stderr)
         return 2
     d = regenerate(cat[a.scene], Path(a.root), ranks=a.ranks, threads=a.threads, progress=not a.quiet,
-                   max_seconds=a.max_seconds)
+                   max_seconds=a.max_seconds, launcher=a.launcher)
     print(d)
     if a.products:
         from .dem.products import make_products
@@ -74,9 +75,37 @@ def _plan(a: argparse.Namespace) -> int:
 
 def _build(a: argparse.Namespace) -> int:
     from . import graph
+    from .dem.engine import resolve_launcher
 
-    for line in graph.build(a.figs, a.tier, runs=Path(a.runs)):
+    if a.emit_jobs is not None:
+        return _emit_jobs(a)
+    for opt, val in (("--scheduler", a.scheduler), ("--force", a.force or None)):
+        if val is not None:
+            raise UserError(f"{opt} needs --emit-jobs DIR")
+    launcher = resolve_launcher(a.launcher)  # a bad template fails now, not after the first scene
+
+    def runner(sc, runs):
+        from .dem.run import regenerate
+
+        return regenerate(sc, runs, ranks=a.ranks, threads=a.threads, launcher=launcher)
+
+    for line in graph.build(a.figs, a.tier, runs=Path(a.runs), runner=runner):
         print(line)
+    return 0
+
+
+def _emit_jobs(a: argparse.Namespace) -> int:
+    """``build --emit-jobs DIR``: write the batch scripts (bidiseg.jobs) and list them."""
+    from . import jobs
+
+    scheduler = a.scheduler or "slurm"
+    paths = jobs.emit(a.figs, a.tier, Path(a.emit_jobs), runs=Path(a.runs), ranks=a.ranks, threads=a.threads,
+                      launcher=a.launcher, scheduler=scheduler, force=a.force)
+    n = len(paths) - 2
+    print(f"{paths[0].parent} ({scheduler}): {n} scene job(s), the archive step and submit.sh")
+    for p in paths:
+        print(f"  {p.stat().st_size:6d}  {p.name}")
+    print(f"submit with: {'bash ' if scheduler == 'sh' else ''}{paths[-1]}")
     return 0
 
 
@@ -142,8 +171,203 @@ def _data(a: argparse.Namespace) -> int:
     return 0
 
 
+def _out_file(text: str) -> Path:
+    """--out: a FILE.nc whose directory exists (an existing file is replaced, atomically)."""
+    out = Path(text)
+    if out.is_dir():
+        raise UserError(f"--out {text}: is a directory (give a FILE.nc)")
+    if out.suffix != ".nc":
+        raise UserError(f"--out must be a FILE ending in .nc, got {text!r}")
+    if not out.parent.is_dir():
+        raise UserError(f"--out {text}: directory {out.parent} does not exist")
+    return out
+
+
+def _input_file(text: str, what: str) -> Path:
+    path = Path(text)
+    if path.is_dir():
+        raise UserError(f"{what} {text}: is a directory")
+    if not path.is_file():
+        raise UserError(f"{what} {text}: no such file")
+    return path
+
+
+def _read_frames(paths: list[str], steps_from: int | None) -> tuple[list, list[dict]]:
+    """Every frame of every DUMP (in the order given), refusing empty files and repeated timesteps."""
+    from . import dumps
+    from .cbook import sha256
+
+    frames, inputs, seen = [], [], {}
+    for text in paths:
+        path = _input_file(text, "DUMP")
+        got = dumps.read(path)
+        if not got:
+            raise UserError(f"DUMP {text}: no frames (an empty file?)")
+        for f in got:
+            if f.timestep in seen:
+                raise UserError(f"DUMP {text}: timestep {f.timestep} is also in {seen[f.timestep]} "
+                                "(a frame given twice would be averaged twice)")
+            seen[f.timestep] = text
+        inputs.append({"file": text, "sha256": sha256(path), "frames": len(got)})
+        frames += got
+    if steps_from is not None:
+        kept = [f for f in frames if f.timestep >= steps_from]
+        if not kept:
+            raise UserError(f"--steps-from {steps_from}: no frame at or after it (timesteps "
+                            f"{min(seen)} to {max(seen)})")
+        frames = kept
+    return frames, inputs
+
+
+def _species_count(frames: list, name: str, types: list[int]) -> str:
+    """``small (types 1 3) 556``: the mean number of grains of these types per frame."""
+    import numpy as np
+
+    if not types:
+        return f"{name} none"
+    n = np.mean([np.isin(f["type"], types).sum() for f in frames])
+    return f"{name} (type{'s' if len(types) > 1 else ''} {' '.join(map(str, types))}) {n:.6g}"
+
+
+def _cg(a: argparse.Namespace) -> int:
+    import math
+
+    from . import __version__, data, dumps
+
+    out = _out_file(a.out)
+    if a.c is not None and not (math.isfinite(a.c) and a.c > 0):
+        raise UserError(f"--c must be a finite width > 0 (in d^s), got {a.c:g}")
+    if not (math.isfinite(a.dz) and a.dz > 0):
+        raise UserError(f"--dz must be a finite spacing > 0 (in d^s), got {a.dz:g}")
+    frames, inputs = _read_frames(a.dumps, a.steps_from)
+    try:
+        small = dumps.check_types(frames, tuple(a.large_types), tuple(a.base_types))
+    except dumps.TypeSelectionError as err:
+        raise UserError(f"--{err.which}-types: {err}") from None
+    if a.c is not None and a.dz >= a.c:
+        raise UserError(f"--dz {a.dz:g} must be smaller than --c {a.c:g}")
+    ds = dumps.coarse_grain(frames, tuple(a.large_types), tuple(a.base_types), a.c, a.dz)
+    ds.attrs.update(
+        source="user", inputs=json.dumps(inputs), theta=a.theta, bidiseg_version=__version__,
+        large_types=json.dumps(a.large_types), base_types=json.dumps(a.base_types),
+        history="bidiseg cg " + " ".join(sys.argv[2:] if a.argv is None else a.argv[1:]),
+        z_origin=(f"top of the base: {dumps.BASE_PERCENTILE}th percentile of z_i + d_i/2 over types "
+                  f"{' '.join(map(str, a.base_types))}") if a.base_types else "bottom of the lowest grain, min(z_i - d_i/2)",
+        title="Steady phi_s(z) coarse-grained from user LAMMPS dumps (Appendix B)",
+        note=f"Lengths in units of the small grains' mean diameter d^s = {ds.attrs['d_s']:g} (dump units); "
+             "u is not computed (NaN).")
+    try:
+        data.write_dataset(ds, "profiles", out)
+    except OSError as err:
+        raise UserError(f"--out {out}: cannot write ({err.strerror or err})") from None
+    steps = json.loads(ds.attrs["timesteps"])
+    at = ds.attrs
+    print(f"{len(frames)} frames from {len(inputs)} file(s), timesteps {min(steps)} to {max(steps)}")
+    print("grains per frame: " + ", ".join(_species_count(frames, name, types) for name, types in
+                                          (("small", sorted(small)), ("large", a.large_types), ("base", a.base_types))))
+    print(f"d^s = {at['d_s']:.4g}, d^l = {at['d_l']:.4g} (dump units): R = {at['R']:.4g}")
+    print(f"c = {at['c']:.4g} d^s{' (0.8 d^l)' if a.c is None else ''}, dz = {a.dz:g} d^s; z = 0 at the {at['z_origin']}")
+    print(f"h = {float(ds.h[0]):.4g} d^s; phibar = {float(ds.phibar[0]):.4f} (depth average 4.11; "
+          f"small volume / total volume {at['phibar_volume']:.4f})")
+    print(f"wrote {out}")
+    return 0
+
+
+def _load_profiles(paths: list[str]):
+    """The profiles of every FILE.nc on one z grid (one size ratio; c the largest of the files')."""
+    import math
+
+    import xarray as xr
+
+    from . import data
+
+    sets = [data.read_dataset(_input_file(p, "FILE"), "profiles") for p in paths]
+    R0 = float(sets[0].attrs["R"])
+    for p, ds in zip(paths[1:], sets[1:]):
+        if abs(float(ds.attrs["R"]) - R0) > 0.05 * R0:
+            raise UserError(f"FILE {p}: R = {float(ds.attrs['R']):.4g} differs from R = {R0:.4g} of {paths[0]} "
+                            "(fit one size ratio at a time)")
+    parts = [ds[["phi_s", "h"]] for ds in sets]
+    ds = xr.concat(parts, dim="phibar", join="outer", combine_attrs="drop") if len(parts) > 1 else parts[0]
+    cs = [float(s.attrs["c"]) for s in sets if math.isfinite(float(s.attrs.get("c", math.nan)))]
+    ds.attrs = {"R": float(sum(float(s.attrs["R"]) for s in sets) / len(sets))} | ({"c": max(cs)} if cs else {})
+    return ds
+
+
+def _fit_json(res, ds, spacing: float, files: list[str]) -> str:
+    import math
+
+    def clean(v):
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    return json.dumps({
+        "flux": res.flux_kind, "params": {k: clean(v) for k, v in res.params.items()},
+        "stderr": {k: clean(v) for k, v in res.stderr.items()}, "rms": clean(res.rms), "n_points": res.n,
+        "success": res.success, "message": res.message, "D0": res.D0, "spacing": spacing,
+        "phibar": [float(p) for p in ds.phibar.values], "R": ds.attrs["R"], "c": ds.attrs.get("c"), "files": files,
+    }, indent=1)
+
+
+def _fit(a: argparse.Namespace) -> int:
+    import math
+
+    from . import fitting
+
+    if not (math.isfinite(a.D0) and a.D0 > 0):
+        raise UserError(f"--D0 must be a finite diffusivity > 0, got {a.D0:g}")
+    if a.spacing is not None and not (math.isfinite(a.spacing) and a.spacing > 0):
+        raise UserError(f"--spacing must be a finite distance > 0 (in d^s), got {a.spacing:g}")
+    ds = _load_profiles(a.files)
+    try:
+        spacing = fitting.default_spacing(ds) if a.spacing is None else a.spacing
+    except ValueError as err:
+        raise UserError(f"--spacing is needed: {err}") from None
+    try:
+        res = fitting.fit_profiles(ds, flux=a.flux, D0=a.D0, spacing=spacing)
+    except RuntimeError as err:  # no admissible parameters, or a flat direction in the cost
+        print(f"bidiseg fit: fit failed: {str(err).splitlines()[0]}", file=sys.stderr)
+        return 1
+    if a.json:
+        print(_fit_json(res, ds, spacing, a.files))
+    else:
+        eq = {"cubic": "5.13", "quintic": "5.14"}[a.flux]
+        pbs = ", ".join(f"{p:.4g}" for p in ds.phibar.values)
+        print(f"{a.flux} flux ({eq}) fitted to {ds.sizes['phibar']} profile(s) (phibar {pbs}) at R = "
+              f"{ds.attrs['R']:.4g}: {res.n} points spaced >= {spacing:g} d^s, D0 = {a.D0:g}")
+        if res.success:
+            for k, v in res.params.items():
+                print(f"  {k:6s} = {v:.4g} +- {res.stderr[k]:.2g}")
+            print(f"rms {res.rms:.3g}")
+    if not res.success:
+        print(f"bidiseg fit: fit failed: {res.message}", file=sys.stderr)
+        return 1
+    return 0
+
+
+LAUNCHER_HELP = ("command prefix that starts the LAMMPS worker instead of `mpiexec -n R`, with {ranks} and "
+                 "optionally {threads} filled in, e.g. 'srun -n {ranks} -c {threads}' (split like a shell line, "
+                 "run without a shell; default: $BIDISEG_LAUNCHER, else mpiexec)")
+
+
+def _add_build_options(b: argparse.ArgumentParser) -> None:
+    """The options of ``build`` beyond those it shares with ``plan``: resources and job emission."""
+    b.add_argument("--ranks", type=_positive, default=1, help="MPI ranks per scene (>= 1, default: 1)")
+    b.add_argument("--threads", type=_positive, default=1, help="OpenMP threads per rank (>= 1, default: 1)")
+    b.add_argument("--launcher", default=None, metavar="TEMPLATE", help=LAUNCHER_HELP)
+    b.add_argument("--emit-jobs", default=None, metavar="DIR",
+                   help="run nothing: write one batch script per missing scene, an archive step that depends on "
+                        "them and submit.sh into DIR (refused if DIR is not empty, unless --force)")
+    b.add_argument("--scheduler", default=None, choices=["slurm", "pbs", "sh"],
+                   help="with --emit-jobs: batch system of the scripts (default: slurm; sh runs them in turn)")
+    b.add_argument("--force", action="store_true", help="with --emit-jobs: write into a non-empty DIR")
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="bidiseg")
+    from . import __version__
+
+    ap = argparse.ArgumentParser(prog="bidiseg", description="Replication package for Gamble, Webb, Gray & Johnson "
+                                 "(JFM 2026): steady and transient segregation models, fits, coarse-graining, DEM scenes.")
+    ap.add_argument("--version", action="version", version=f"bidiseg {__version__}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("regenerate", help="run a DEM scene with LAMMPS (resumes an interrupted run)")
     r.add_argument("scene")
@@ -153,11 +377,13 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--root", default="runs", help="directory holding the run directories (default: runs)")
     r.add_argument("--max-seconds", type=float, default=None, help="stop after this wall time (resume later)")
     r.add_argument("--products", action="store_true", help="coarse-grain the finished run into data/ datasets")
-    r.add_argument("--quiet", action="store_true")
+    r.add_argument("--launcher", default=None, metavar="TEMPLATE", help=LAUNCHER_HELP)
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_regenerate)
     s = sub.add_parser("scenes", help="list the scene catalogue of a tier")
     s.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
     s.set_defaults(func=_scenes)
+    graph_parsers = {}
     for name, fn, hlp in (("plan", _plan, "what a figure needs, what exists, what it would cost"),
                           ("build", _build, "run exactly the missing pieces for these figures")):
         p = sub.add_parser(name, help=hlp)
@@ -165,6 +391,8 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
         p.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
         p.set_defaults(func=fn)
+        graph_parsers[name] = p
+    _add_build_options(graph_parsers["build"])
     ck = sub.add_parser("checkpoint", help="pack unfinished runs into data/inflight (save) or unpack them (restore)")
     ck.add_argument("action", choices=["save", "restore"])
     ck.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
@@ -184,9 +412,48 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--to")
     d.add_argument("--select", help='selectors as JSON, e.g. \'{"R": 6, "theta": 25, "tier": "mini"}\'')
     d.set_defaults(func=_data)
+    cg = sub.add_parser("cg", help="coarse-grain your own LAMMPS dumps into a steady profile (Appendix B)",
+                        description="Time-average the frames of LAMMPS text dumps (dump custom: type, diameter or "
+                                    "radius, x y z / xu yu zu / xs ys zs; plain or .gz) into phi_s(z), Phi(z) and h "
+                                    "in the profiles schema. Lengths are in the small grains' mean diameter d^s.")
+    cg.add_argument("dumps", nargs="+", metavar="DUMP", help="LAMMPS text dump(s), one or many frames each")
+    cg.add_argument("--out", required=True, metavar="FILE.nc", help="netCDF file to write (replaced atomically)")
+    cg.add_argument("--c", type=float, default=None, metavar="WIDTH",
+                    help="coarse-graining width in d^s (default 0.8 d^l, Appendix B; the Gaussian is cut at 3c)")
+    cg.add_argument("--large-types", type=int, nargs="+", default=[2], metavar="T",
+                    help="grain types of the large species (default: 2); every other non-base type is small")
+    cg.add_argument("--base-types", type=int, nargs="+", default=[], metavar="T",
+                    help="grain types of a frozen base: excluded, and z = 0 is its top (95th percentile of "
+                         "z_i + d_i/2); without it z = 0 is the bottom of the lowest grain")
+    cg.add_argument("--dz", type=float, default=0.1, help="profile grid spacing in d^s (default: 0.1)")
+    cg.add_argument("--theta", type=float, default=float("nan"), metavar="DEG",
+                    help="slope angle in degrees, stored as metadata only (default: unknown, NaN)")
+    cg.add_argument("--steps-from", type=int, default=None, metavar="STEP",
+                    help="use only frames at or after this timestep (e.g. once the flow is steady)")
+    cg.set_defaults(func=_cg)
+    ft = sub.add_parser("fit", help="fit the cubic (5.13) or quintic (5.14) flux to steady profiles (§6)",
+                        description="Least-squares fit of the steady model (5.15) to every profile of the files at "
+                                    "once (one size ratio), as §6 does; prints parameters, standard errors and RMS. "
+                                    "Exit status 1: the data cannot determine the flux (flat profiles, phi_s "
+                                    "outside [0, 1], parameters not identifiable); 2: a bad command line.")
+    ft.add_argument("files", nargs="+", metavar="FILE.nc", help="profiles datasets (from bidiseg cg or the archive)")
+    ft.add_argument("--flux", required=True, choices=["cubic", "quintic"], help="flux function: cubic (A, phi_n) "
+                    "or quintic (B1..B4)")
+    ft.add_argument("--D0", type=float, default=0.04, help="dimensionless diffusivity D0 (default: 0.04, §5)")
+    ft.add_argument("--spacing", type=float, default=None, metavar="S",
+                    help="fit-point spacing in d^s (default: the paper's rule, the smallest whole number of d^s "
+                         "above the coarse-graining width c stored in the files: 3 at R = 3, 5 at R = 6)")
+    ft.add_argument("--json", action="store_true", help='print {"params", "stderr", "rms", ...} as JSON')
+    ft.set_defaults(func=_fit)
     a = ap.parse_args(argv)
+    a.argv = argv
     try:
         return a.func(a)
+    except BrokenPipeError:  # `bidiseg scenes | head`: the reader left; nothing to report (Python docs' recipe)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (UserError, CheckpointError, KeyError, LookupError, ValueError, ConnectionError) as err:
         msg = err.args[0] if isinstance(err, KeyError) and err.args else str(err)
         print(f"bidiseg {a.cmd}: error: {str(msg).splitlines()[0] if msg else type(err).__name__}", file=sys.stderr)

@@ -30,6 +30,14 @@ from .dem.scene import Scene
 #: (Lees–Edwards: 5.5 M over the whole 25k-grain mini run with other runs on the second core, 3.3 M while three
 #: jobs shared the two cores; ~6.5 M alone)
 THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 6.5e6}
+#: tiers at the paper's depth (h ~ 100 d^s): fast, deep flows rebuild neighbour lists every few steps and run 5-7x
+#: slower per atom (catalogue.DEEP_THROUGHPUT, measured on the deep tier's t_c pair)
+DEEP_TIERS = ("deep", "paper", "laptop")
+
+
+def throughput(scene: Scene) -> float:
+    """Measured one-core atom-steps per second for a scene of this kind and tier."""
+    return catalogue.DEEP_THROUGHPUT if scene.tier in DEEP_TIERS else THROUGHPUT[scene.flow.kind]
 
 
 @dataclass(frozen=True)
@@ -134,7 +142,7 @@ def estimate_seconds(scene: Scene) -> float:
 
     n = place(scene).n
     steps = expected_time(scene) / scene.contact.dt
-    return n * steps / THROUGHPUT[scene.flow.kind]
+    return n * steps / throughput(scene)
 
 
 @dataclass
@@ -192,7 +200,8 @@ def format_plan(items: list[Item], tier: str) -> str:
                          f"to run, ~{it.seconds / 3600:.1f} core-hours")
             lines += [f"             {sc.name}" for sc in it.scenes_missing]
     total = total_seconds(items)
-    lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {THROUGHPUT['inclined_plane'] / 1e6:.0f} M atom-steps/s")
+    rate = catalogue.DEEP_THROUGHPUT if tier in DEEP_TIERS else THROUGHPUT["inclined_plane"]
+    lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {rate / 1e6:.0f} M atom-steps/s (measured, one core)")
     return "\n".join(lines)
 
 

@@ -1,6 +1,7 @@
 """Open every page of the built book in headless Chromium (Debian's /usr/bin/chromium, driven by Playwright) and
 check: it loads with no console errors, no request leaves the machine, every figure image is present and not
-blank, math is typeset (no raw \\( or $$ left).  Saves a screenshot per page to book/_build/screenshots/.
+blank, math is typeset (no raw \\( or $$ left), every figure and table page shows its provenance banner.
+Saves a screenshot per page to book/_build/screenshots/.
 Run by `nox -s book-check` after `nox -s build-book`."""
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ CHECK_JS = """() => {
   }
   const text = document.querySelector('main') ? document.querySelector('main').innerText : document.body.innerText;
   const raw = /\\\\\\(|\\\\\\[|\\$\\$/.test(text);
-  return {n_img: imgs.length, bad, raw_math: raw, mjx: document.querySelectorAll('mjx-container').length};
+  return {n_img: imgs.length, bad, raw_math: raw, mjx: document.querySelectorAll('mjx-container').length,
+          provenance: /Provenance[.]/.test(text)};
 }"""
 
 
@@ -67,6 +69,8 @@ def main() -> int:
                 status.append(f"requests leaving the machine {outside[:3]}")
             if res["bad"]:
                 status.append(f"missing/blank images {res['bad']}")
+            if page_file.stem.startswith(("fig", "table")) and not res["provenance"]:
+                status.append("no provenance banner (where its data came from)")
             if res["raw_math"]:
                 status.append("raw TeX left on the page (math not typeset)")
             print(f"{'FAIL' if status else 'ok  '} {page_file.name}: {res['n_img']} images, {res['mjx']} typeset formulae"

@@ -1,0 +1,47 @@
+"""The wheel carries the shipped archive: installed away from the checkout, data.load and verify work."""
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    pytest.importorskip("hatchling")
+    out = tmp_path_factory.mktemp("dist")
+    from hatchling.builders.wheel import WheelBuilder
+
+    return Path(next(WheelBuilder(str(ROOT)).build(directory=str(out), versions=["standard"])))
+
+
+def test_wheel_holds_every_registered_file_and_no_checkpoints(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    registered = [line.split()[0] for line in (ROOT / "data" / "registry.txt").read_text().splitlines() if line.strip()]
+    assert registered and all(f"bidiseg/_archive/{f}" in names for f in registered)
+    assert not any("inflight" in n for n in names)
+    meta = next(n for n in names if n.endswith("METADATA"))
+    text = zipfile.ZipFile(wheel).read(meta).decode()
+    assert "License-Expression: MIT" in text and "Topic :: Scientific/Engineering :: Physics" in text
+
+
+def test_installed_wheel_loads_the_archive_away_from_the_checkout(wheel, tmp_path):
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    code = ("import json, bidiseg; from bidiseg import data; "
+            "ds = data.load('profiles', R=6, theta=25, tier='mini'); "
+            "print(json.dumps({'file': bidiseg.__file__, 'root': str(data.archive_root()), "
+            "'from': ds.attrs['loaded_from'], 'n': int(ds.sizes['phibar']), 'ok': all(ok for _, ok in data.verify())}))")
+    env = {"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    res = subprocess.run([sys.executable, "-c", code], cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    assert got["file"].startswith(str(site)) and got["root"] == str(site / "bidiseg" / "_archive")
+    assert got["from"] == "shipped" and got["n"] >= 9 and got["ok"]
