@@ -111,3 +111,36 @@ def test_plan_total_counts_a_shared_scene_once(tmp_path):
     assert len(per_scene) == 4
     assert graph.total_seconds(items) == pytest.approx(sum(per_scene.values()), rel=1e-12)
     assert graph.total_seconds(items) == pytest.approx(0.5 * sum(it.seconds for it in items), rel=1e-12)  # not doubled
+
+
+def test_the_data_layer_is_a_leaf():
+    """data imports nothing of the pipeline (issue 15: data once imported graph to regenerate)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, bidiseg.data; bad = sorted(m for m in sys.modules if m.startswith(('bidiseg.graph', "
+            "'bidiseg.dem', 'bidiseg.claims', 'bidiseg.fitting'))); print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "[]"
+    import ast
+    from pathlib import Path
+
+    for f in (Path(graph.__file__).parent / "data").glob("*.py"):  # also imports inside functions
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] + [a.name for a in node.names]
+                assert not any(n.split(".")[0] in ("graph", "dem", "claims") for n in names), (f.name, names)
+    with pytest.raises(ValueError, match="regenerate_dataset"):
+        data.load("profiles", source="regenerate", R=3, theta=25)
+
+
+def test_regeneration_enters_through_the_pipeline(tmp_path):
+    rec = Recorder()
+    ds = graph.regenerate_dataset("profiles", tier="smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec.runner,
+                                  analysis=rec.analysis, R=3, theta=25)
+    assert len(rec.ran) == 9 and rec.analysed == ["profiles(R=3, theta=25)"]
+    assert ds.attrs["loaded_from"] == "shipped" and float(ds.attrs["R"]) == 3
+    rec2 = Recorder()  # present now: nothing runs again
+    graph.regenerate_dataset("profiles", tier="smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec2.runner,
+                             analysis=rec2.analysis, R=3, theta=25)
+    assert rec2.ran == [] and rec2.analysed == []

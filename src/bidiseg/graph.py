@@ -167,13 +167,18 @@ def _registered(key: str, root: Path) -> bool:
 
 
 def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
-    from .dem.run import state
-
-    root = Path(root or data.archive_root())
+    """Every dataset these figures need at ``tier``: present or not, and the scenes and core-hours it lacks."""
     unknown = [f for f in figs if f not in FIGURES]
     if unknown:
         raise KeyError(f"unknown figure(s) {unknown}; known: {', '.join(sorted(FIGURES))}")
-    needs = list(dict.fromkeys(n for f in figs for n in FIGURES[f]))
+    return plan_needs(list(dict.fromkeys(n for f in figs for n in FIGURES[f])), tier, root, runs)
+
+
+def plan_needs(needs: list[Need], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
+    """:func:`plan` for a list of needs (datasets) instead of figures."""
+    from .dem.run import state
+
+    root = Path(root or data.archive_root())
     items = []
     for need in needs:
         key = product_key(need, tier)
@@ -231,12 +236,16 @@ def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Pat
           runner: Callable[[Scene, Path], Path] | None = None,
           analysis: Callable[[Need, list[Path], str, str, Path], Path] = default_analysis) -> list[str]:
     """Run the missing scenes, then the missing analyses; returns a log of what was done."""
+    return _build_items(plan(figs, tier, root, runs), tier, root, runs, runner, analysis)
+
+
+def _build_items(items: list[Item], tier: str, root: Path | None, runs: Path, runner, analysis) -> list[str]:
     from .dem.run import regenerate, run_dir
 
     root = Path(root or data.archive_root())
     runner = runner or (lambda sc, r: regenerate(sc, r))
     done = []
-    for it in plan(figs, tier, root, runs):
+    for it in items:
         if it.present:
             continue
         for sc in it.scenes_missing:
@@ -245,6 +254,26 @@ def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Pat
         analysis(it.need, [run_dir(sc, runs) for sc in scenes_for(it.need, tier)], it.key, tier, root)
         done.append(f"analysed {it.need.label()}")
     return done
+
+
+def regenerate_dataset(name: str, tier: str = "mini", root: Path | None = None, runs: Path | None = None,
+                       runner: Callable[[Scene, Path], Path] | None = None,
+                       analysis: Callable[[Need, list[Path], str, str, Path], Path] = default_analysis, **selectors):
+    """Dataset ``name`` (selectors as for :func:`bidiseg.data.load`) at ``tier``, running exactly its missing
+    LAMMPS scenes and analysis first (hours at the deeper tiers; resumable).  The data layer never regenerates:
+    this is the pipeline's way in.
+
+    Returns
+    -------
+    xarray.Dataset
+        As :func:`bidiseg.data.load` from the archive at ``root``.
+    """
+    import os
+
+    runs = Path(runs or os.environ.get("BIDISEG_RUNS", "runs"))
+    need = Need.of(name, **selectors)
+    _build_items(plan_needs([need], tier, root, runs), tier, root, runs, runner, analysis)
+    return data.load(name, source="shipped", root=root, tier=tier, **selectors)
 
 
 def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[str]:

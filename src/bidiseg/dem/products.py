@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__, coarse, data
+from .. import __version__, coarse
 from .scene import Scene
 
 DZ = 0.1  # profile grid spacing, d^s
@@ -195,14 +195,6 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
         },
     )
     return ds
-
-
-def store_series(run_dirs: list[Path], root: Path | None = None) -> Path:
-    """Assemble a series and save it into the archive as ``{tier}/profiles_R{R}_theta{theta}.nc``."""
-    ds = series(run_dirs)
-    R, theta, tier = ds.attrs["R"], ds.attrs["theta"], ds.attrs["tier"]
-    rel = f"{tier}/profiles_R{R:g}_theta{theta:g}.nc"
-    return data.save(ds, "profiles", rel, {"R": R, "theta": theta, "tier": tier}, root)
 
 
 def make_products(run_dir: Path) -> list[Path]:
