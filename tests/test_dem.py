@@ -42,8 +42,10 @@ def test_decks_hold_only_the_effects_a_scene_calls_for():
 
 def test_catalogue_holds_table2_and_the_lees_edwards_runs():
     cat = catalogue.catalogue("paper")
-    # Table 2 (Appendix A: 46 distinct runs) plus R = 4, 5, 7 at phibar = 0.7, which figure 3 shows
-    assert len([n for n in cat if n.startswith("chute")]) == 46 + 3
+    # Table 2 (Appendix A: 46 distinct runs) plus R = 4, 5, 7 at phibar = 0.7, which figure 3 shows, each from
+    # both starts (§2.1: small on top, and large on top to check the steady state does not depend on it)
+    chutes = [n for n in cat if n.startswith("chute")]
+    assert len(chutes) == 2 * (46 + 3) and sum(n.endswith("_largetop") for n in chutes) == 46 + 3
     assert {f"chute_R{R}_phi0.7_th25" for R in (4, 5, 7)} <= set(cat)
     assert {n for n in cat if n.startswith("shear")} == {f"shear_R6_Phi{p:g}" for p in (0.54, 0.57, 0.6, 0.63)}
     sc = cat["chute_R6_phi0.4_th25"]

@@ -62,3 +62,12 @@ FIG2_DASHED = 0.62
 
 #: §3.1 layering ranges of local phi_s, by R.
 LAYERING_RANGE = {6: (0.28, 0.86), 3: (0.32, 0.76)}
+
+#: §2.1, the inclined-plane set-up: linear spring-dashpot with static friction, restitution epsilon, binary
+#: collision time t_c (in (d^s/g)^1/2), friction mu_c, k_t = 2/7 k_n, gamma_t = 0.5 gamma_n, time step t_c/50,
+#: 10 % polydispersity either side of each mean diameter, periodic boxes of 12-36 d^l (x) by 8-10 d^l (y)
+SECTION_2_1 = {"epsilon": 0.8, "t_c": 0.005, "mu_c": 0.5, "kt_over_kn": 2.0 / 7.0, "gt_over_gn": 0.5,
+               "steps_per_tc": 50, "polydispersity": 0.1, "Lx_dl": (12, 36), "Ly_dl": (8, 10)}
+
+#: §3.2, the Lees-Edwards box: t_c = 0.00125 / gammadot, L = 48 x 10 x 12 d^l, large grains monodisperse
+SECTION_3_2 = {"tc_gammadot": 0.00125, "L_dl": (48, 10, 12)}

@@ -26,8 +26,12 @@ TIERS: dict[str, dict] = {
              "steady": S.Steady(window=100.0, t_min=200.0, t_max=800.0), "samples": (10, 20.0)},
     "laptop": {"box": ((6, 4), (5, 3)), "mass": 60.0, "t_c": 0.02, "settle": 30.0,
                "steady": S.Steady(window=100.0, t_min=400.0, t_max=2500.0), "samples": (10, 100.0)},
-    "paper": {"box": ((12, 8), (12, 8)), "mass": 60.0, "t_c": 0.005, "settle": 30.0,
-              "steady": S.Steady(window=100.0, t_min=400.0, t_max=5000.0), "samples": (10, 100.0)},
+    # Appendix A as §2.1 states it: the mixed rough base, grains at rest, both initial conditions.  (Changed
+    # 2026-12-16 from the layered base and one start: no paper-tier run had ever been made, so no archived or
+    # running run is orphaned; the settle drag is the deep tier's fix for the 250 d^s fall that lost atoms.)
+    "paper": {"box": ((12, 8), (12, 8)), "mass": paper.MASS_PER_AREA, "t_c": 0.005, "settle": 80.0,
+              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
+              "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
     # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
     # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off until the convergence pair decides
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
