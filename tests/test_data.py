@@ -234,3 +234,15 @@ def test_source_zenodo_still_asks_the_record_when_cached(mock_zenodo, tmp_path):
     zenodo.fetch("phi_s_R6_theta25.csv", progressbar=False)
     assert data.load("profiles", source="zenodo", root=empty_archive, R=6, theta=25).attrs["loaded_from"] == "zenodo"
     assert data.load("profiles", source="auto", root=empty_archive, R=6, theta=25).attrs["loaded_from"] == "cache"
+
+
+def test_export_refuses_an_unknown_dataset_and_bad_selectors(tmp_path, capsys):
+    from bidiseg import cli
+
+    for argv, words in ((["data", "export", "bogus", "--to", str(tmp_path / "x.csv")], "unknown dataset 'bogus'"),
+                        (["data", "export", "profiles", "--select", "{R:6}", "--to", str(tmp_path / "x.csv")], "not JSON"),
+                        (["data", "export", "profiles", "--select", "[6]", "--to", str(tmp_path / "x.csv")], "JSON object")):
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1
+    assert not list(tmp_path.iterdir())

@@ -154,7 +154,14 @@ def _data(a: argparse.Namespace) -> int:
         to = Path(a.to)
         if to.suffix not in (".csv", ".nc") or to.is_dir():
             raise UserError(f"--to must be a FILE ending in .csv or .nc, got {a.to!r}")
-        sel = json.loads(a.select) if a.select else {}
+        if a.name not in data.SCHEMAS:
+            raise UserError(f"data export: unknown dataset {a.name!r}; known: {', '.join(sorted(data.SCHEMAS))}")
+        try:
+            sel = json.loads(a.select) if a.select else {}
+        except json.JSONDecodeError as err:
+            raise UserError(f"--select is not JSON ({err.msg}): {a.select!r}") from None
+        if not isinstance(sel, dict):
+            raise UserError(f"--select must be a JSON object of selectors, got {a.select!r}")
         ds = data.load(a.name, **sel)
         tmp = to.with_name(f".{to.name}.tmp")
         try:
@@ -407,9 +414,11 @@ def main(argv: list[str] | None = None) -> int:
     cl.add_argument("--json", action="store_true", help="a JSON list of verdicts (id, figure, claim, status, ...)")
     cl.set_defaults(func=_claims)
     d = sub.add_parser("data", help="the data archive: list, fetch NAME, verify, export NAME --to FILE")
-    d.add_argument("action", choices=["list", "fetch", "verify", "export"])
-    d.add_argument("name", nargs="?")
-    d.add_argument("--to")
+    d.add_argument("action", choices=["list", "fetch", "verify", "export"],
+                   help="list the archive; fetch a Zenodo file; verify every hash; export a dataset")
+    d.add_argument("name", nargs="?", help="fetch: a file of the Zenodo record (e.g. phi_s_R6_theta25.csv); "
+                   "export: a dataset (profiles, rdf, snapshots, spacetime, cgscan, field2d)")
+    d.add_argument("--to", metavar="FILE", help="export: FILE.csv (a tidy table) or FILE.nc (netCDF), by suffix")
     d.add_argument("--select", help='selectors as JSON, e.g. \'{"R": 6, "theta": 25, "tier": "mini"}\'')
     d.set_defaults(func=_data)
     cg = sub.add_parser("cg", help="coarse-grain your own LAMMPS dumps into a steady profile (Appendix B)",
