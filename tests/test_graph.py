@@ -144,3 +144,21 @@ def test_regeneration_enters_through_the_pipeline(tmp_path):
     graph.regenerate_dataset("profiles", tier="smoke", root=tmp_path, runs=tmp_path / "runs", runner=rec2.runner,
                              analysis=rec2.analysis, R=3, theta=25)
     assert rec2.ran == [] and rec2.analysed == []
+
+
+def test_pages_read_only_their_own_needs():
+    """A page asks the graph for its own name only (issue 15: fig05 and fig12 read fig15's, fig04 and fig19
+    fig02's), so `bidiseg build figNN` builds what page NN reads.  (The fits are still read from fits.json by path
+    on fig04 and table1: not yet a named product.)"""
+    import re
+    from pathlib import Path
+
+    book = Path(__file__).resolve().parents[1] / "book"
+    pat = re.compile(r"graph\.(require|available|plan)\(\s*\[?\"(\w+)\"|graph\.FIGURES\[\"(\w+)\"\]")
+    bad = []
+    for page in sorted(book.glob("fig*.md")):
+        for m in pat.finditer(page.read_text()):
+            asked = m[2] or m[3]
+            if asked != page.stem:
+                bad.append(f"{page.name} reads {asked}'s needs")
+    assert not bad, bad

@@ -75,10 +75,12 @@ FIGURES: dict[str, list[Need]] = {
     "fig09": [Need.of("rdf", R=6, Phi=0.63), Need.of("rdf", R=6, Phi=0.63, long=1)],
     "fig10": [Need.of(d, R=6, Phi=p) for p in paper.LEES_EDWARDS_PHI for d in ("rdf", "spacetime")],
     "fig03": [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R],
-    "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4)],
+    # figure 5 compares its snapshot's fine-width column with the broad profile of the same run (the R = 6 series)
+    "fig05": [Need.of("spacetime", R=6, theta=25, phibar=0.4), Need.of("snapshots", R=6, theta=25, phibar=0.4),
+              _profiles(6, 25)],
     "fig06": [Need.of("spacetime", R=6, theta=25, phibar=0.4)],
-    "fig12": [Need.of("snapshots", R=6, theta=25, phibar=0.5), Need.of("cgscan", R=6, theta=25)],
-    "fig19": [Need.of("cgscan", R=3, theta=25), Need.of("cgscan", R=6, theta=25)],
+    "fig12": [Need.of("snapshots", R=6, theta=25, phibar=0.5), Need.of("cgscan", R=6, theta=25), _profiles(6, 25)],
+    "fig19": [Need.of("cgscan", R=3, theta=25), Need.of("cgscan", R=6, theta=25), _profiles(3, 25), _profiles(6, 25)],
     "fig13": [],
     "fig11": [],  # a schematic drawn from the dimensions of §3.3: no data
     # figure 4: every 25-degree run's surface -- the two series, the R scan at 0.7 and the intruders (phibar = 1^-)
