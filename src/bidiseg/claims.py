@@ -1,8 +1,9 @@
 """The claims ledger: what the paper says about figures 2-19 and Table 1, as data, and a verdict on each from one
 tier's data (issue 12).
 
-Each :class:`Claim` carries the paper's words, what is measured, the test, the null or alternative it must beat,
-and the datasets it reads (build-graph labels).  :func:`evaluate` gives one :class:`Verdict` per claim, with status
+Each :class:`Claim` carries the paper's words (verbatim, "..." for elisions), what is measured, the test, the null
+or alternative it must beat, and the datasets it reads (build-graph labels).  :func:`evaluate` gives one
+:class:`Verdict` per claim, with status
 
 * ``reproduced`` -- the test passes and beats its null;
 * ``not_reproduced`` -- the data contradict the claim (a valid result, shown as such);
@@ -11,16 +12,19 @@ and the datasets it reads (build-graph labels).  :func:`evaluate` gives one :cla
 
 Rules, applied alike to every run and claim:
 
-* **Steady state is a gate** (:func:`steady_runs`): a chute run feeds a claim only when
+* **Steady state is a gate** (:func:`steady_runs`, :func:`snapshot_gate`): a chute run feeds a claim only when
   :func:`bidiseg.steadiness.rate_test` passes on its own per-sample data.  A series archived before those were kept
-  has no per-sample data: its runs are not gated in, and their claims are inconclusive.
+  has no per-sample data: its runs are not gated in, and their claims are inconclusive.  A snapshot is gated by
+  the series its run belongs to, or (a lone run: the R scan, the intruders) by its own frames.
 * **Model against DEM** (:func:`_model_claim`): the Table 1 model is reproduced only when its RMS distance to the
   steady profiles beats both nulls -- uniform phibar and the other size ratio's Table 1 fit -- by more than
   ``K_SIGMA`` times the data's own noise (the RMS standard error of the time averages).
 * **Fitted parameters** (:func:`_parameter_claim`): reproduced when the paper's value lies inside the fit's 95 %
   interval widened by the paper's rounding (half a unit of its last printed digit); otherwise the distance in
-  standard errors is reported; an interval wider than the parameter's admissible range is inconclusive.
-* **Layering and g(r)** compare the layered (late) state with the unlayered (early) one, not one threshold.
+  standard errors is reported.  A fit that does not determine its parameters (flat profiles, no resolved
+  segregation, a parameter off its admissible range or with an interval wider than it) is inconclusive for all.
+* **Layering and g(r)** compare the layered (late) state with the unlayered (early) one, or with the alternative
+  the paper names (a linear velocity profile, randomly oriented neighbours), not with one bare threshold.
 
 To add a claim: write an evaluator ``def _x(ctx) -> Outcome`` and register it with :func:`claim`.
 """
@@ -44,7 +48,7 @@ K_SIGMA = steadiness.K_SIGMA
 class Claim:
     id: str
     figure: str
-    quote: str  # the paper's words, short
+    quote: str  # the paper's words, verbatim and short ("..." for elisions)
     measured: str
     test: str
     null: str  # the null or alternative the test must beat
@@ -145,13 +149,53 @@ def steady_runs(ds) -> tuple[list[float], dict[float, str]]:
     return ok, why
 
 
-def _gate_note(why: dict[float, str]) -> str:
+def snapshot_gate(ctx: Context, snap, R: float, phibar: float | None = None) -> tuple[bool, str]:
+    """The steady gate of the run a snapshot comes from, as for every run: a run of one of the two 25-degree
+    series (R = 3, 6; Table 2) is gated by :func:`run_gate` on that series' per-sample data; a lone run (the R scan
+    of figure 3, the intruders of figure 4) by its own frames (:func:`_frames_gate`)."""
+    if phibar is not None and R in (3, 6) and np.any(np.isclose(phibar, paper.PHIBARS)):
+        try:
+            ds = ctx.profiles(R, 25)
+        except MissingDataError:
+            return False, "its profiles series is not in the archive"
+        hit = ds.phibar.values[np.isclose(ds.phibar.values, phibar)]
+        return run_gate(ds, float(hit[0])) if len(hit) else (False, "its run is not in its profiles series")
+    return _frames_gate(snap)
+
+
+def _frames_gate(snap) -> tuple[bool, str]:
+    """A lone run's gate: at least 4 frames over which the large grains' centre of mass does not drift (the 99 %
+    test of :func:`bidiseg.steadiness.com_drift`, the first half of the rate test).  The snapshots producer keeps
+    one frame per run (the last sample), so such a run is not gated in until it keeps more."""
+    n = int(snap.sizes["frame"])
+    if n < 4:
+        return False, f"{n} frame(s) of a lone run: no per-sample data to gate it"
+    big = snap.species.values[0] == 1
+    drift, noise, crit = steadiness.com_drift(snap.t.values, snap.z.values[:, big].mean(axis=1))
+    if abs(drift) <= crit * noise:
+        return True, "steady"
+    return False, f"not steady: large-grain centre of mass drifts {drift:+.2f} +- {noise:.2f} d^s over the frames"
+
+
+def _gate_note(why: dict, label: str = "phibar") -> str:
     if not why:
         return ""
     reasons = sorted(set(why.values()))
     if len(reasons) == 1:
-        return f"not gated in: phibar {sorted(why)} ({reasons[0]})"
-    return "not gated in: " + "; ".join(f"{pb:g}: {r}" for pb, r in sorted(why.items()))
+        return f"not gated in: {label} {sorted(why)} ({reasons[0]})"
+    return "not gated in: " + "; ".join(f"{label} {k:g}: {r}" for k, r in sorted(why.items()))
+
+
+def _tally(measured, expected, fails: list, absent: list, why: dict, label: str = "phibar") -> Outcome:
+    """One verdict over several runs: not reproduced when a steady run violates the claim; reproduced when every
+    run is present, steady and satisfies it; inconclusive otherwise (the reason names the absent, ungated runs)."""
+    note = "; ".join(x for x in (_gate_note(why, label), f"not regenerated: {label} {absent}" if absent else "") if x)
+    if fails:
+        return Outcome("not_reproduced", measured, expected, f"steady runs violating it: {label} {fails}"
+                       + (f"; {note}" if note else ""))
+    if note:
+        return Outcome("inconclusive", measured, expected, note)
+    return Outcome("reproduced", measured, expected, "every run present, steady and satisfying it")
 
 
 def _column(ds, pb: float) -> np.ndarray:
@@ -160,36 +204,42 @@ def _column(ds, pb: float) -> np.ndarray:
     return phase.column(ds.phi_s.sel(phibar=pb).values)
 
 
-def _per_run(ctx: Context, R: float, theta: float, phibars, predicate: Callable[[np.ndarray], tuple[bool, float]],
-             what: str) -> Outcome:
-    """A claim about every run of a series in ``phibars`` (None: all Table 2 runs of the series): reproduced when
-    all are present, steady and satisfy ``predicate(column) -> (holds, value)``; not reproduced when a steady run
-    violates it; inconclusive otherwise."""
+def _per_run(ctx: Context, R: float, theta: float, phibars, predicate: Callable[[np.ndarray, float], tuple[bool, object]],
+             what) -> Outcome:
+    """A claim about every run of a series in ``phibars`` (None: all Table 2 runs of the series): ``predicate(column,
+    phibar) -> (holds, value)`` on each steady column, tallied by :func:`_tally`."""
     ds = ctx.profiles(R, theta)
-    want = [pb for pb in (phibars if phibars is not None else paper.PHIBARS)]
-    have = [float(pb) for pb in ds.phibar.values if any(abs(pb - w) < 1e-9 for w in want)]
-    absent = [w for w in want if not any(abs(w - h) < 1e-9 for h in have)]
+    want = list(phibars if phibars is not None else paper.PHIBARS)
+    have = [float(pb) for pb in ds.phibar.values if np.any(np.isclose(pb, want))]
+    absent = [w for w in want if not np.any(np.isclose(w, have))]
     steady, why = steady_runs(ds.sel(phibar=have) if have else ds.isel(phibar=[]))
-    values = {f"{pb:g}": round(predicate(_column(ds, pb))[1], 3) for pb in have}
-    fails = [pb for pb in steady if not predicate(_column(ds, pb))[0]]
-    note = "; ".join(x for x in (_gate_note(why), f"not regenerated: phibar {absent}" if absent else "") if x)
-    if fails:
-        return Outcome("not_reproduced", values, what, f"steady runs violating it: phibar {fails}" + (
-            f"; {note}" if note else ""))
-    if not absent and not why and steady:
-        return Outcome("reproduced", values, what, f"all {len(steady)} runs steady and satisfy it")
-    return Outcome("inconclusive", values, what, note or "no run to test")
+    checks = {pb: predicate(_column(ds, pb), pb) for pb in have}
+    values = {f"{pb:g}": v for pb, (_, v) in checks.items()}
+    fails = [pb for pb in steady if not checks[pb][0]]
+    return _tally(values, what, fails, absent, why)
 
 
 def _rise(col: np.ndarray) -> float:
-    """phi^s at the surface minus phi^s at the base of a column (1.5 d^l up to the free surface)."""
-    return float(col[-1] - col[0]) if len(col) else float("nan")
+    """phi^s at the surface minus phi^s at the base of a column (1.5 d^l up to the free surface), rounded."""
+    return round(float(col[-1] - col[0]), 3) if len(col) else float("nan")
 
 
 def _surface(col: np.ndarray) -> str:
+    """Which species forms the free surface of a steady column (§2.3, :func:`bidiseg.phase.surface_phase`)."""
     from . import phase
 
     return phase.surface_phase(col)
+
+
+def _model_surface(kind: str, R: int, phibar: float) -> str:
+    """The species the steady model (5.15) with Table 1's ``kind`` flux puts at the free surface: the divergence of
+    F^s at z = h forces phi^s = 0 (large) or 1 (small) there (§5.3); the profile depends on z / h only."""
+    from . import model
+    from .steady import Solver
+
+    flux = model.flux_from_params(kind, paper.TABLE1[(R, kind)])
+    top = Solver(flux, paper.D0).solve(float(phibar), 1.0).phi(np.array([1.0]))[0]
+    return "large" if top < 0.5 else "small"
 
 
 # --- figure 2 -------------------------------------------------------------------------------------------------
@@ -197,34 +247,38 @@ def _surface(col: np.ndarray) -> str:
 P3, P6 = "profiles(R=3, theta=25)", "profiles(R=6, theta=25)"
 
 
-@claim("fig02.R3.large_on_top", "fig02", "At R = 3 the large particles always rise and accumulate at the surface, "
-       "irrespective of phibar", "phi^s at the surface minus at the base, per run",
+@claim("fig02.R3.large_on_top", "fig02", "At R = 3 (figure 2a) the small-particle concentration phi^s decreases with "
+       "height over all small-particle fractions, indicating segregation in which the large particles accumulate at "
+       "the surface", "phi^s at the surface minus at the base, per run",
        "every steady run: large-particle surface (bidiseg.phase) and phi^s falls by > 0.2 from base to surface",
        "uniform phibar (no fall) or a small-particle surface", (P3,))
 def _fig02_r3(ctx):
-    return _per_run(ctx, 3, 25, None, lambda c: (_surface(c) == "large" and _rise(c) < -0.2, _rise(c)),
+    return _per_run(ctx, 3, 25, None, lambda c, pb: (_surface(c) == "large" and _rise(c) < -0.2, _rise(c)),
                     "surface - base phi^s < -0.2, large surface, every phibar")
 
 
-@claim("fig02.R6.large_on_top_below_phi_n", "fig02", "For lower phibar <~ 0.5 ... the large particles accumulate at "
-       "the surface", "phi^s at the surface minus at the base, phibar 0.1-0.5",
+@claim("fig02.R6.large_on_top_below_phi_n", "fig02", "For lower phibar <~ 0.5 the segregation behaviour changes as the "
+       "large particles accumulate at the surface, forming a pure layer devoid of small particles",
+       "phi^s at the surface minus at the base, phibar 0.1-0.5",
        "every steady run with phibar <= 0.5: large-particle surface", "a small or mixed surface", (P6,))
 def _fig02_r6_low(ctx):
-    return _per_run(ctx, 6, 25, (0.1, 0.2, 0.3, 0.4, 0.5),
-                    lambda c: (_surface(c) == "large", _rise(c)), "large-particle surface")
+    return _per_run(ctx, 6, 25, (0.1, 0.2, 0.3, 0.4, 0.5), lambda c, pb: (_surface(c) == "large", _rise(c)),
+                    "large-particle surface")
 
 
 @claim("fig02.R6.small_on_top_above_phi_n", "fig02", "For phibar >~ 0.7, the large particles are concentrated near "
-       "the base ... a surface layer of purely small particles forms", "phi^s at the surface minus at the base, "
-       "phibar 0.7-0.9", "every steady run with phibar >= 0.7: small-particle surface and phi^s rises by > 0.2",
+       "the base of the flow (figure 1b) ... A surface layer of purely small particles forms",
+       "phi^s at the surface minus at the base, phibar 0.7-0.9",
+       "every steady run with phibar >= 0.7: small-particle surface and phi^s rises by > 0.2",
        "R = 3 behaviour: large surface", (P6,))
 def _fig02_r6_high(ctx):
-    return _per_run(ctx, 6, 25, (0.7, 0.8, 0.9),
-                    lambda c: (_surface(c) == "small" and _rise(c) > 0.2, _rise(c)), "small surface, rise > 0.2")
+    return _per_run(ctx, 6, 25, (0.7, 0.8, 0.9), lambda c, pb: (_surface(c) == "small" and _rise(c) > 0.2, _rise(c)),
+                    "small surface, rise > 0.2")
 
 
-@claim("fig02.R6.uniform_at_0.6", "fig02", "At phibar = 0.6 ... an approximately uniform distribution throughout the "
-       "depth", "range of phi^s over the middle 80 % of the column at phibar 0.6, against phibar 0.5 and 0.7",
+@claim("fig02.R6.uniform_at_0.6", "fig02", "At phibar = 0.6 the large particles reach the surface and there is an "
+       "approximately uniform distribution throughout the depth",
+       "range of phi^s over the middle 80 % of the column at phibar 0.6, against phibar 0.5 and 0.7",
        "range at 0.6 < 0.15 and smaller than at both neighbours", "the neighbouring runs' segregated profiles", (P6,))
 def _fig02_r6_uniform(ctx):
     ds = ctx.profiles(6, 25)
@@ -249,17 +303,25 @@ def _fig02_r6_uniform(ctx):
 # --- model against DEM (figures 14, 15, 17) -------------------------------------------------------------------
 
 
-def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
+def _noise(sub) -> float:
+    """The data's own noise: the RMS standard error of the time averages of a series' (steady) runs."""
+    se = []
+    for pb in sub.phibar.values:
+        s = sub.phi_s_samples.sel(phibar=pb).values
+        se.append(steadiness.time_average(s[np.any(np.isfinite(s), axis=1)])[1])
+    return float(np.sqrt(np.nanmean(np.array(se) ** 2)))
 
+
+def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
+    """The steady model (5.15) with Table 1's ``kind`` flux against the steady profiles at ``theta`` (§6):
+    reproduced when its RMS distance beats both nulls by more than K_SIGMA times the noise."""
     ds = ctx.profiles(R, theta)
     steady, why = steady_runs(ds)
     if not steady:  # measured on every run for information; the verdict stays inconclusive
         return _ungated_rms(ds, R, kind, why)
     sub = ds.sel(phibar=steady)
     rms = _rms_against(sub, R, kind)
-    se = np.array([steadiness.time_average(sub.phi_s_samples.sel(phibar=pb).values[
-        np.any(np.isfinite(sub.phi_s_samples.sel(phibar=pb).values), axis=1)])[1] for pb in steady])
-    noise = float(np.sqrt(np.nanmean(se**2)))
+    noise = _noise(sub)
     meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
     r_model, nulls = rms["rms_model"], [v for k, v in rms.items() if k != "rms_model"]
     beats = r_model + K_SIGMA * noise < min(nulls)
@@ -292,27 +354,99 @@ def _ungated_rms(ds, R: int, kind: str, why: dict) -> Outcome:
                    (_gate_note(why) or "no runs") + "; RMS shown over all runs, ungated, without a noise estimate")
 
 
+#: §6 and §7 on figures 14, 15 and 17, per flux
+MODEL_QUOTE = {
+    "cubic": "Remarkably, the simple cubic flux function, with only two free parameters, is sufficient to "
+             "quantitatively reproduce the range of segregation behaviours observed across both size ratios",
+    "quintic": "The model is in good quantitative agreement with the results of the DEM simulations at R = 3 and "
+               "R = 6 over the full range of small-particle fractions (figures 14 and 15)",
+    17: "As shown in figure 17, the model continues to capture the concentration profiles across a range of "
+        "small-particle fractions phibar for both R = 3 and R = 6",
+}
+
+
 def _register_model_claims() -> None:
-    text = {14: "the model ... with the cubic and quintic flux functions and the parameters of table 1",
-            15: "the model shows good quantitative agreement", 17: "the model continues to capture the "
-            "concentration profiles across a range of small-particle fractions"}
+    eq = {"cubic": "5.13", "quintic": "5.14"}
     for R, fig in ((3, 14), (6, 15)):
         for kind in ("cubic", "quintic"):
-            claim(f"fig{fig}.R{R}.{kind}_model", f"fig{fig}", text[fig] + f" (R = {R}, {kind})",
-                  "RMS distance of the Table 1 model to the steady 25-degree profiles",
+            claim(f"fig{fig}.R{R}.{kind}_model", f"fig{fig}", MODEL_QUOTE[kind],
+                  f"RMS distance of the Table 1 {kind} ({eq[kind]}) model to the steady 25-degree R = {R} profiles",
                   f"RMS(model) + {K_SIGMA:g} x noise < RMS of both nulls",
                   f"uniform phibar; the R = {6 if R == 3 else 3} Table 1 {kind}",
                   (f"profiles(R={R}, theta=25)",))(lambda ctx, R=R, kind=kind: _model_claim(ctx, R, 25, kind))
     for R in (3, 6):
         for th in (23, 27):
-            claim(f"fig17.R{R}.theta{th}", "fig17", text[17] + f" (R = {R}, {th} degrees, cubic)",
-                  "RMS distance of the Table 1 cubic model to the steady profiles at this angle",
-                  f"RMS(model) + {K_SIGMA:g} x noise < RMS of both nulls",
-                  f"uniform phibar; the R = {6 if R == 3 else 3} Table 1 cubic",
-                  (f"profiles(R={R}, theta={th})",))(lambda ctx, R=R, th=th: _model_claim(ctx, R, th, "cubic"))
+            for kind in ("cubic", "quintic"):
+                claim(f"fig17.R{R}.theta{th}.{kind}", "fig17", MODEL_QUOTE[17],
+                      f"RMS distance of the Table 1 {kind} ({eq[kind]}) model, fitted at 25 degrees, to the steady "
+                      f"R = {R} profiles at {th} degrees",
+                      f"RMS(model) + {K_SIGMA:g} x noise < RMS of both nulls",
+                      f"uniform phibar; the R = {6 if R == 3 else 3} Table 1 {kind}",
+                      (f"profiles(R={R}, theta={th})",))(
+                    lambda ctx, R=R, th=th, kind=kind: _model_claim(ctx, R, th, kind))
 
 
 _register_model_claims()
+
+
+def _quintic_improves(ctx, R: int) -> Outcome:
+    """§6: with Table 1's parameters the quintic (5.14) lies closer to the steady profiles than the cubic (5.13),
+    by more than K_SIGMA times the data's noise."""
+    from . import fitting, model
+
+    ds = ctx.profiles(R, 25)
+    steady, why = steady_runs(ds)
+    sub = ds.sel(phibar=steady) if steady else ds
+    rms = {f"rms_{kind}": round(fitting.rms(fitting.model_on(sub, model.flux_from_params(
+        kind, paper.TABLE1[(R, kind)])), sub.phi_s.values), 4) for kind in ("cubic", "quintic")}
+    expected = f"RMS(quintic) + {K_SIGMA:g} noise < RMS(cubic)"
+    if not steady:
+        return Outcome("inconclusive", rms | {"ungated": True}, expected,
+                       (_gate_note(why) or "no runs") + "; RMS shown over all runs, ungated")
+    noise = _noise(sub)
+    meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
+    note = _gate_note(why)
+    if rms["rms_quintic"] + K_SIGMA * noise >= rms["rms_cubic"]:
+        return Outcome("not_reproduced", meas, expected, "the quintic is no closer than the cubic"
+                       + (f"; {note}" if note else ""))
+    return Outcome("inconclusive" if why else "reproduced", meas, expected, note)
+
+
+def _register_quintic_improves() -> None:
+    for R, fig in ((3, 14), (6, 15)):
+        claim(f"fig{fig}.R{R}.quintic_improves", f"fig{fig}", "The quintic model, which introduces two additional "
+              "fitting parameters, is qualitatively unchanged, but provides an improved fit, as expected",
+              f"RMS distances of the Table 1 quintic and cubic models to the steady 25-degree R = {R} profiles",
+              f"RMS(quintic) + {K_SIGMA:g} x noise < RMS(cubic)",
+              "profiles the cubic describes as well (the cubic's own)",
+              (f"profiles(R={R}, theta=25)",))(lambda ctx, R=R: _quintic_improves(ctx, R))
+
+
+_register_quintic_improves()
+
+
+# --- the surface at phibar = 0.6 (figure 15f) -------------------------------------------------------------------
+
+
+@claim("fig15f.R6.large_surface_at_0.6", "fig15", "The model places small particles at the surface, consistent with "
+       "phi_n = 0.597 < 0.6, while the DEM shows large particles on top",
+       "surface phase (bidiseg.phase) of the steady R = 6 run at phibar = 0.6",
+       "the DEM surface is large, where the Table 1 cubic (phi_n = 0.597 < 0.6) puts small particles",
+       "a small or mixed surface at 0.6 (what the cubic predicts)", (P6,))
+def _fig15f(ctx):
+    models = {kind: _model_surface(kind, 6, 0.6) for kind in ("cubic", "quintic")}
+    return _per_run(ctx, 6, 25, (0.6,), lambda c, pb: (_surface(c) == "large", _surface(c)),
+                    {"dem": "large", "cubic_model": models["cubic"], "quintic_model": models["quintic"]})
+
+
+@claim("fig15.R6.quintic_surfaces", "fig15", "the quintic model uses the parameter B_2 ... has a fitted value of "
+       "B_2 = 0.632 > 0.6; it therefore correctly predicts the composition at the free surface in all of the "
+       "simulations", "surface phase of every steady R = 6 run, and of the Table 1 quintic (5.14) at its phibar",
+       "the same phase in every run", "surfaces the quintic misses (the cubic's small surface at 0.6, a mixed one)",
+       (P6,))
+def _fig15_quintic_surfaces(ctx):
+    expect = {f"{pb:g}": _model_surface("quintic", 6, pb) for pb in paper.PHIBARS}
+    return _per_run(ctx, 6, 25, None, lambda c, pb: (_surface(c) == expect[f"{pb:g}"], _surface(c)), expect)
 
 
 # --- Table 1: fitted parameters ------------------------------------------------------------------------------
@@ -321,11 +455,20 @@ _register_model_claims()
 ADMISSIBLE = {"A": (0.0, 2.0), "phi_n": (0.0, 2.0), "B1": (-5.0, 5.0), "B2": (-5.0, 5.0), "B3": (-20.0, 20.0),
               "B4": (-20.0, 20.0)}
 
+#: Table 1 as printed, one row per parameter: (flux, label, R = 3 column, R = 6 column); the printed digits set
+#: the rounding (0.310 and 0.600 carry three decimals, which their floats do not)
+TABLE1_ROWS = {"A": ("f_3 cubic", "A", "0.132", "0.310"), "phi_n": ("f_3 cubic", "phi_n", "1.28", "0.597"),
+               "B1": ("f_5 quintic", "B_1", "0.600", "0.600"), "B2": ("f_5 quintic", "B_2", "1.14", "0.632"),
+               "B3": ("f_5 quintic", "B_3", "-2.94", "-3.61"), "B4": ("f_5 quintic", "B_4", "2.66", "4.75")}
 
-def _half_unit(value: float) -> float:
-    """Half a unit in the last printed digit of a Table 1 value (0.597 -> 0.0005, 1.28 -> 0.005)."""
-    text = repr(value)
-    decimals = len(text.split(".")[1]) if "." in text else 0
+
+def _printed(name: str, R: int) -> str:
+    return TABLE1_ROWS[name][2 if R == 3 else 3]
+
+
+def _half_unit(printed: str) -> float:
+    """Half a unit in the last printed digit of a Table 1 entry ("0.597" -> 0.0005, "1.28" -> 0.005)."""
+    decimals = len(printed.split(".")[1]) if "." in printed else 0
     return 0.5 * 10.0 ** (-decimals)
 
 
@@ -342,8 +485,8 @@ def _fit(ctx, R: int, kind: str):
         elif len(steady) >= len(fitting.PARAM_NAMES[kind]):
             try:
                 res = fitting.fit_profiles(ds.sel(phibar=steady), flux=kind, x0=paper.TABLE1.get((R, kind)))
-            except RuntimeError as err:
-                res = err
+            except (RuntimeError, ValueError) as err:  # not identifiable, or the search left the solvable fluxes
+                res = RuntimeError(str(err))
         ctx._cache[key] = (res, steady, why)
     return ctx._cache[key]
 
@@ -373,26 +516,47 @@ def _stored_fit(ctx, R: int, kind: str):
     return None
 
 
+def _undetermined(res) -> str:
+    """Why a fit determines none of its parameters (empty when it does): a failed fit (NaN: flat profiles or
+    phi^s outside [0, 1]); a strength (A of 5.13, B1 of 5.14) within two standard errors of zero, which leaves the
+    neutral concentration free; or a parameter off its admissible range or with a 95 % interval wider than it --
+    the fit ran along a ridge (e.g. the quintic with B1 -> 0, B3, B4 -> infinity) and its values are correlated,
+    so none of them is a measurement."""
+    if not all(np.isfinite(v) for v in res.params.values()):
+        return getattr(res, "message", "") or "the fit failed (parameters NaN)"
+    strength = "B1" if "B1" in res.params else "A"
+    if not res.params[strength] > 2 * res.stderr[strength]:
+        return f"no resolved segregation: {strength} = {res.params[strength]:.3g} +- {res.stderr[strength]:.2g}"
+    for name, v in res.params.items():
+        se, (lo, hi) = res.stderr[name], ADMISSIBLE[name]
+        if not np.isfinite(se):
+            return f"{name} has no standard error"
+        if not lo <= v <= hi:
+            return f"{name} = {v:.3g} lies off its admissible range [{lo:g}, {hi:g}] (a ridge)"
+        if 2 * 1.96 * se > hi - lo:
+            return f"the 95 % interval of {name} ({v:.3g} +- {1.96 * se:.2g}) is wider than its admissible range"
+    return ""
+
+
 def _parameter_claim(ctx, R: int, kind: str, name: str) -> Outcome:
     res, steady, why = _fit(ctx, R, kind)
     paper_value = paper.TABLE1[(R, kind)][name]
+    note = f"; {_gate_note(why)}" if why else ""
     if res is None:
-        return Outcome("inconclusive", None, paper_value,
-                       f"{len(steady)} steady profiles: too few to fit" + (f"; {_gate_note(why)}" if why else ""))
+        return Outcome("inconclusive", None, paper_value, f"{len(steady)} steady profiles: too few to fit{note}")
     if isinstance(res, RuntimeError):
-        return Outcome("inconclusive", None, paper_value, f"fit not identifiable: {res}")
+        return Outcome("inconclusive", None, paper_value, f"fit not identifiable: {res}{note}")
     v, se = res.params[name], res.stderr[name]
-    lo, hi = ADMISSIBLE[name]
     meas = {"value": round(v, 4), "stderr": round(se, 4),
             "n_profiles": len(steady) if steady else res.n_profiles}
     if not steady:
         meas["ungated"] = "stored fit of all runs but the registered deviations (fits.json)"
-    if not np.isfinite(se) or 2 * 1.96 * se > hi - lo:
-        return Outcome("inconclusive", meas, paper_value, f"95 % interval wider than the admissible range [{lo}, {hi}]")
-    tol = 1.96 * se + _half_unit(paper_value)
+    undetermined = _undetermined(res)
+    if undetermined:
+        return Outcome("inconclusive", meas, paper_value, f"fit undetermined: {undetermined}{note}")
+    tol = 1.96 * se + _half_unit(_printed(name, R))
     dist = abs(v - paper_value) / se if se > 0 else float("inf")
     meas["distance_in_stderr"] = round(dist, 2)
-    note = f"; {_gate_note(why)}" if why else ""
     if not steady:
         return Outcome("inconclusive", meas, paper_value, f"the stored fit, ungated ({dist:.1f} standard errors "
                        f"from the paper's value){note}")
@@ -405,25 +569,31 @@ def _parameter_claim(ctx, R: int, kind: str, name: str) -> Outcome:
 def _register_parameter_claims() -> None:
     for (R, kind), params in paper.TABLE1.items():
         for name in params:
-            claim(f"table1.R{R}.{kind}.{name}", "table1", f"Table 1: {name} = {params[name]} ({kind}, R = {R})",
-                  f"{name} of the {kind} flux fitted to the steady 25-degree R = {R} profiles of this tier",
-                  "the paper's value inside the fit's 95 % interval widened by half its last digit",
-                  "an interval spanning the admissible range (inconclusive)",
+            claim(f"table1.R{R}.{kind}.{name}", "table1", " ".join(TABLE1_ROWS[name]),
+                  f"{name} of the {kind} flux fitted to the steady 25-degree R = {R} profiles of this tier "
+                  f"(the R = {R} column: {_printed(name, R)})",
+                  "the paper's value inside the fit's 95 % interval widened by half its last printed digit",
+                  "a series made with other parameters (not reproduced); a fit that does not determine its "
+                  "parameters (inconclusive)",
                   (f"profiles(R={R}, theta=25)",))(lambda ctx, R=R, kind=kind, name=name: _parameter_claim(ctx, R, kind, name))
 
 
 _register_parameter_claims()
 
 
-@claim("table1.R3.phi_n_above_one", "table1", "the case with phi_n > 1, where F^s is always negative to ensure small "
-       "particles are transported towards the base (R = 3)", "phi_n of the cubic fit to the steady R = 3 profiles",
-       "phi_n - 1.96 stderr > 1", "phi_n < 1: a bidirectional flux, reversal predicted at R = 3", (P3,))
+@claim("table1.R3.phi_n_above_one", "table1", "For size ratio R = 3, the fitted value phi_n = 1.28 exceeds one, "
+       "indicating that large particles tend to accumulate near the surface",
+       "phi_n of the cubic (5.13) fit to the steady R = 3 profiles", "phi_n - 1.96 stderr > 1 (5.3)",
+       "phi_n < 1: a bidirectional flux, reversal predicted at R = 3 (5.4)", (P3,))
 def _phi_n_above_one(ctx):
     res, steady, why = _fit(ctx, 3, "cubic")
     if res is None or isinstance(res, RuntimeError):
         return Outcome("inconclusive", None, "> 1", f"no fit from {len(steady)} steady profiles; {_gate_note(why)}")
     v, se = res.params["phi_n"], res.stderr["phi_n"]
     meas = {"phi_n": round(v, 3), "stderr": round(se, 3)} | ({} if steady else {"ungated": "stored fit (fits.json)"})
+    undetermined = _undetermined(res)
+    if undetermined:
+        return Outcome("inconclusive", meas, "> 1", f"fit undetermined: {undetermined}")
     if not steady:
         return Outcome("inconclusive", meas, "> 1", _gate_note(why) + "; the stored fit, ungated")
     if v + 1.96 * se < 1:
@@ -433,28 +603,141 @@ def _phi_n_above_one(ctx):
     return Outcome("inconclusive", meas, "> 1", _gate_note(why) or "the interval contains 1")
 
 
-# --- layering and g(r) in simple shear (figures 7-10) ----------------------------------------------------------
+# --- layering, velocity steps and chains in simple shear (figures 6-8) ----------------------------------------------
 
 
-def _layer_counts(st, R: float) -> tuple[np.ndarray, np.ndarray]:
+def _layer_counts(st, R: float, window: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """§3.1 layer count of each frame of a space-time run (``window``-frame averages), frames with a count only."""
     from . import layers
 
-    count = layers.count_over_time(st.z.values, st.phi_s.values, None, d_l=R, window=10)
+    count = layers.count_over_time(st.z.values, st.phi_s.values, None, d_l=R, window=window)
     t = st.t.values
     return t[count >= 0], count[count >= 0]
 
 
-@claim("fig07.layers_form", "fig07", "no layers at first, layered by strain 60", "§3.1 layer count (c = 0.2 d^s, "
-       "5-strain averages) at strain <= 10 and over the last 10 strain units, Phi = 0.63",
-       "median late count >= 2 and above the early median", "the unlayered start (early window)",
-       ("spacetime(Phi=0.63, R=6)",))
+@claim("fig07.layers_form", "fig07", "Despite starting in a random, unlayered configuration, once a shear velocity "
+       "profile has been imposed, the grains transition into a layered state",
+       "§3.1 layer count (c = 0.2 d^s, 5-strain averages) at strain <= 10 and over the last 10 strain units, "
+       "Phi = 0.63", "median early count < 2 <= median late count",
+       "a run layered from the start, or never layered", ("spacetime(Phi=0.63, R=6)",))
 def _fig07(ctx):
     st = ctx.load("spacetime", R=6, Phi=0.63)
-    t, n = _layer_counts(st, 6.0)
+    t, n = _layer_counts(st, float(st.attrs["R"]))
     early, late = n[t <= 10], n[t >= t[-1] - 10]
+    if not len(early) or not len(late):
+        return Outcome("inconclusive", None, "early < 2 <= late", "no counted frame at strain <= 10")
     meas = {"early_median": float(np.median(early)), "late_median": float(np.median(late)), "strain_end": float(t[-1])}
-    ok = np.median(late) >= 2 and np.median(late) > np.median(early)
-    return Outcome("reproduced" if ok else "not_reproduced", meas, "late >= 2 > early", "")
+    ok = np.median(early) < 2 <= np.median(late)
+    return Outcome("reproduced" if ok else "not_reproduced", meas, "early < 2 <= late", "")
+
+
+#: frames averaged into one block of the stepped-velocity test (one frame's layers flicker, as in count_over_time)
+STEP_BLOCK = 5
+
+
+def _shear_in_bands(z: np.ndarray, phi_fine: np.ndarray, u: np.ndarray, d_l: float) -> float:
+    """Mean shear rate du/dz in the small-particle bands (phi^s above its mean) between the lowest and the highest
+    §3.1 layer, over the mean shear rate there: 1 for a linear u(z) (or one whose steps ignore the layers), > 1
+    when u steps across the bands between layers that move as rigid rows (figures 6a, 7b).  NaN below two layers."""
+    from . import layers
+
+    ok = np.isfinite(phi_fine) & np.isfinite(u)
+    if ok.sum() < 3:
+        return float("nan")
+    found = layers.classify(z[ok], phi_fine[ok], phi_fine[ok], d_l=d_l).z
+    if len(found) < 2:
+        return float("nan")
+    rate = np.gradient(u, z)
+    region = ok & np.isfinite(rate) & (z >= found[0]) & (z <= found[-1])
+    band = region & (phi_fine > np.mean(phi_fine[region]))
+    mean_rate = float(np.mean(rate[region]))
+    if not band.any() or not mean_rate > 0:
+        return float("nan")
+    return float(np.mean(rate[band]) / mean_rate)
+
+
+def _stepped(st) -> Outcome:
+    """Figures 6(a), 7(b): over the second half of a space-time run, the band / mean shear-rate ratio
+    (:func:`_shear_in_bands`) of each layered STEP_BLOCK-frame block; reproduced when its mean exceeds 1, the linear
+    (unstepped) profile, by more than K_SIGMA standard errors of the blocks."""
+    R, t, z = float(st.attrs["R"]), st.t.values, st.z.values
+    start = int(np.argmax(t >= t[0] + (t[-1] - t[0]) / 2))
+    ratios = np.array([_shear_in_bands(z, st.phi_s.values[i:i + STEP_BLOCK].mean(axis=0),
+                                       st.u.values[i:i + STEP_BLOCK].mean(axis=0), R)
+                       for i in range(start, len(t) - STEP_BLOCK + 1, STEP_BLOCK)])
+    layered = ratios[np.isfinite(ratios)]
+    meas = {"n_blocks": len(ratios), "n_layered_blocks": len(layered)}
+    expected = f"band / mean shear rate > 1 + {K_SIGMA:g} standard errors (1: a linear profile)"
+    if len(layered) < 3:
+        return Outcome("inconclusive", meas, expected, "fewer than three layered blocks in the second half of the run: "
+                       "no layers for the steps to follow")
+    mean, se = float(layered.mean()), float(layered.std(ddof=1) / np.sqrt(len(layered)))
+    meas |= {"ratio": round(mean, 3), "stderr": round(se, 3)}
+    return Outcome("reproduced" if mean - K_SIGMA * se > 1 else "not_reproduced", meas, expected, "")
+
+
+STEP_MEASURED = ("du/dz in the small-particle bands between the §3.1 layers over its mean across the layered region "
+                 f"(c = 0.2 d^s, {STEP_BLOCK}-frame blocks over the second half of the run)")
+
+claim("fig06.stepped_velocity", "fig06", "After layering occurs, the velocity profiles acquire a stepped structure, "
+      "with each step corresponding to one layer", STEP_MEASURED,
+      f"mean block ratio > 1 + {K_SIGMA:g} standard errors",
+      "a linear u(z) across the layers (ratio 1); steps out of phase with the layers (< 1)",
+      ("spacetime(R=6, phibar=0.4, theta=25)",))(lambda ctx: _stepped(ctx.load("spacetime", R=6, theta=25, phibar=0.4)))
+
+claim("fig07.stepped_velocity", "fig07", "the velocity profile becomes stepped around the overall linear variation "
+      "(figure 7b). Each step corresponds to a single large-particle layer", STEP_MEASURED + ", Phi = 0.63",
+      f"mean block ratio > 1 + {K_SIGMA:g} standard errors",
+      "the imposed linear profile without steps (ratio 1); steps out of phase with the layers (< 1)",
+      ("spacetime(Phi=0.63, R=6)",))(lambda ctx: _stepped(ctx.load("spacetime", R=6, Phi=0.63)))
+
+
+def _in_layer_pairs(x: np.ndarray, y: np.ndarray, z: np.ndarray, Lx: float, Ly: float, d_l: float) -> np.ndarray:
+    """In-plane separations (dx, dy), periodic in x and y, of the pairs of large grains in one layer: |dz| < d^l / 2
+    (adjacent layers are d^l + d^s apart, §3.1) and in-plane distance < 1.3 d^l (the first neighbour shell, whose
+    g(r) peak is at d^l + d^s, figure 9)."""
+    from scipy.spatial import cKDTree
+
+    pts = np.column_stack([np.mod(x, Lx), np.mod(y, Ly), z - z.min()]).astype(float)
+    pts[:, 0][pts[:, 0] >= Lx] = 0.0  # float rounding of mod
+    pts[:, 1][pts[:, 1] >= Ly] = 0.0
+    tree = cKDTree(pts, boxsize=[Lx, Ly, pts[:, 2].max() + 4 * d_l])  # periodic in x, y; not in z
+    pairs = tree.query_pairs(1.4 * d_l, output_type="ndarray")
+    sep = pts[pairs[:, 1]] - pts[pairs[:, 0]]
+    sep[:, 0] -= Lx * np.round(sep[:, 0] / Lx)
+    sep[:, 1] -= Ly * np.round(sep[:, 1] / Ly)
+    keep = (np.abs(sep[:, 2]) < d_l / 2) & (np.hypot(sep[:, 0], sep[:, 1]) < 1.3 * d_l)
+    return sep[keep, :2]
+
+
+@claim("fig08.chains_along_flow", "fig08", "Within each layer of large particles, large particles are arranged into "
+       "straight lines parallel to the flow direction (figure 8)",
+       "of the in-layer neighbour pairs of large grains in the last snapshot (|dz| < d^l/2, in-plane separation "
+       "< 1.3 d^l, periodic in x and y), the fraction within 30 degrees of the flow direction x",
+       f"fraction > 1/3 + {K_SIGMA:g} binomial standard errors",
+       "randomly oriented neighbours (a third within 30 degrees); chains across the flow (fewer)",
+       ("snapshots(Phi=0.63, R=6)",))
+def _fig08(ctx):
+    snap = ctx.load("snapshots", R=6, Phi=0.63)
+    s, d_l = snap.isel(frame=-1), float(snap.attrs["R"])
+    big = s.species.values == 1
+    sep = _in_layer_pairs(s.x.values[big], s.y.values[big], s.z.values[big], float(snap.attrs["Lx"]),
+                          float(snap.attrs["Ly"]), d_l)
+    expected = "> 1/3 (random orientation)"
+    if len(sep) < 10:
+        return Outcome("inconclusive", {"n_pairs": len(sep)}, expected, "fewer than 10 in-layer neighbour pairs")
+    along = np.degrees(np.arctan2(np.abs(sep[:, 1]), np.abs(sep[:, 0]))) < 30
+    frac, se = float(along.mean()), float(np.sqrt(1 / 3 * 2 / 3 / len(sep)))  # pairs taken as independent
+    meas = {"fraction_along_x": round(frac, 3), "stderr_random": round(se, 3), "n_pairs": len(sep)}
+    return Outcome("reproduced" if frac - K_SIGMA * se > 1 / 3 else "not_reproduced", meas, expected, "")
+
+
+# --- g(r) of the large pairs (figures 9, 10) --------------------------------------------------------------------
+
+#: half-width of the window around contact r = d^l where g(r) is read (the soft contacts of §2.1 sit just below)
+CONTACT = 0.1
+#: the paper's "g(r) < 0.1" (§3.2): an RDF this low means pairs (almost) never found there
+G_SMALL = 0.1
 
 
 def _rdf_states(ctx, Phi: float):
@@ -462,69 +745,92 @@ def _rdf_states(ctx, Phi: float):
     return g, g.r.values, float(g.attrs["R"])
 
 
-@claim("fig09.contact_peak_vanishes", "fig09", "the peak at contact r = d^l vanishes in the layered state",
-       "mean g over d^l - 0.1 < r < d^l + 0.3, early (unlayered) and late state, Phi = 0.63",
-       "late contact value < half the early one", "the unlayered state's contact peak", ("rdf(Phi=0.63, R=6)",))
-def _fig09_contact(ctx):
+def _contact(r: np.ndarray, g: np.ndarray, d_l: float) -> float:
+    """g(r) at contact: its mean over |r - d^l| < CONTACT (the peak at r = d^l of figures 9, 10)."""
     from . import rdf
 
+    return rdf.contact_value(r, g, d_l=d_l, below=CONTACT, above=CONTACT)
+
+
+def _smooth(r: np.ndarray, g: np.ndarray, width: float, mode: str = "same") -> np.ndarray:
+    """Running mean of g(r) over ``width`` (in d^s); ``mode="valid"``: only the windows inside the given r."""
+    n = max(1, int(round(width / float(np.median(np.diff(r))))))
+    return np.convolve(g, np.ones(n) / n, mode=mode)
+
+
+@claim("fig09.contact_peak_vanishes", "fig09", "once layering has occurred, the peak at r = d^l vanishes, and "
+       "g(r = d^l) ~ 0, indicating that large particles no longer make direct contact",
+       f"mean g over |r - d^l| < {CONTACT:g} d^s in the late (layered) state, and in the early (unlayered) one beside "
+       "the trough d^l + 0.2 < r < d^l + 0.6 after it, Phi = 0.63",
+       f"late contact value < {G_SMALL:g}, where the early state has a contact peak (contact > trough)",
+       "a late state that keeps a contact peak (must fail)", ("rdf(Phi=0.63, R=6)",))
+def _fig09_contact(ctx):
     g, r, R = _rdf_states(ctx, 0.63)
     if g.sizes["state"] < 2:
-        return Outcome("inconclusive", None, "late < early / 2", "one state only")
-    early, late = (rdf.contact_value(r, g.g.isel(state=k).values, d_l=R) for k in (0, -1))
-    meas = {"early": round(early, 3), "late": round(late, 3)}
-    return Outcome("reproduced" if late < 0.5 * early else "not_reproduced", meas, "late < early / 2", "")
+        return Outcome("inconclusive", None, f"late < {G_SMALL:g}", "one state only")
+    early_g, late_g = (g.g.isel(state=k).values for k in (0, -1))
+    trough = (r > R + 0.2) & (r < R + 0.6)
+    meas = {"early": round(_contact(r, early_g, R), 3), "early_trough": round(float(early_g[trough].mean()), 3),
+            "late": round(_contact(r, late_g, R), 3)}
+    if not meas["early"] > meas["early_trough"]:
+        return Outcome("inconclusive", meas, f"late < {G_SMALL:g}", "the early state has no contact peak either: no "
+                       "discrimination")
+    return Outcome("reproduced" if meas["late"] < G_SMALL else "not_reproduced", meas, f"late < {G_SMALL:g}", "")
 
 
-@claim("fig09.no_pairs_below_6.7", "fig09", "g(r) < 0.1 for r < 6.7 d^s in the layered state: adjacent large "
-       "particles do not touch", "max g(r) for r < d^l + 0.7 in the late and early states, Phi = 0.63",
-       "late max < 0.1 while the early state's is not", "the unlayered state (must fail the same threshold)",
+@claim("fig09.no_pairs_below_6.7", "fig09", "In fact, g(r) < 0.1 for r < 6.7d^s showing that large particles rarely "
+       "approach each other at separations much smaller than one small-particle diameter",
+       "max of g (0.1 d^s running mean, windows inside r < d^l + 0.7) in the late and early states, Phi = 0.63",
+       f"late max < {G_SMALL:g} while the early state's is not", "the unlayered state (must fail the same threshold)",
        ("rdf(Phi=0.63, R=6)",))
 def _fig09_gap(ctx):
     g, r, R = _rdf_states(ctx, 0.63)
-    vals = [float(g.g.isel(state=k).values[r < R + 0.7].max()) for k in (0, -1)]
+    inside = r < R + 0.7
+    vals = [float(_smooth(r[inside], g.g.isel(state=k).values[inside], 0.1, mode="valid").max()) for k in (0, -1)]
     meas = {"early_max": round(vals[0], 3), "late_max": round(vals[1], 3)}
-    if vals[1] < 0.1 and vals[0] >= 0.1:
+    if vals[1] < G_SMALL and vals[0] >= G_SMALL:
         return Outcome("reproduced", meas, "late < 0.1 <= early", "")
-    if vals[1] < 0.1:
+    if vals[1] < G_SMALL:
         return Outcome("inconclusive", meas, "late < 0.1 <= early", "the early state passes too: no discrimination")
-    return Outcome("not_reproduced", meas, "late < 0.1 <= early", "large pairs still touch in the late state")
+    return Outcome("not_reproduced", meas, "late < 0.1 <= early", "large pairs still come closer in the late state")
 
 
-@claim("fig09.first_peak_at_dl_plus_ds", "fig09", "the first peak of g(r) moves to r = d^l + d^s = 7 d^s",
-       "position of the first peak (0.2 d^s running mean, d^l < r < 2 d^l), early and late",
-       "late peak within 0.5 of 7 d^s, early peak nearer contact (6) than 7", "the unlayered state's peak position",
-       ("rdf(Phi=0.63, R=6)",))
+def _nearest_peak(r: np.ndarray, g: np.ndarray, d_l: float) -> tuple[float, float]:
+    """Position of the highest point of g (0.2 d^s running mean) in d^l - 0.2 < r < 2 d^l, and its height over the
+    uncorrelated level (mean g over 1.5 d^l < r < 2 d^l, 1 for independent positions)."""
+    smooth = _smooth(r, g, 0.2)
+    w, far = (r > d_l - 0.2) & (r < 2 * d_l), (r > 1.5 * d_l) & (r < 2 * d_l)
+    i = int(np.argmax(smooth[w]))
+    return float(r[w][i]), float(smooth[w][i] / g[far].mean())
+
+
+@claim("fig09.first_peak_at_dl_plus_ds", "fig09", "they are kept apart by thin regions of small particles, evidenced "
+       "by the peak in simulation at r ~ d^l + d^s",
+       "position and height (over the far-field level) of the highest peak of g (0.2 d^s running mean, d^l - 0.2 < r "
+       "< 2 d^l) in the late (layered) state, Phi = 0.63; the early state's for information",
+       "late peak within 0.5 d^s of d^l + d^s = 7 d^s and at least twice the far-field level",
+       "no preferred separation (flat g); pairs in contact (the peak at r = d^l)", ("rdf(Phi=0.63, R=6)",))
 def _fig09_peak(ctx):
     g, r, R = _rdf_states(ctx, 0.63)
-
-    def peak(k):
-        smooth = np.convolve(g.g.isel(state=k).values, np.ones(21) / 21, mode="same")
-        w = (r > R - 0.2) & (r < 2 * R)
-        return float(r[w][np.argmax(smooth[w])])
-
-    early, late = peak(0), peak(-1)
-    meas = {"early_peak": round(early, 2), "late_peak": round(late, 2)}
-    if abs(late - (R + 1)) < 0.5 and abs(early - R) < abs(early - (R + 1)):
-        return Outcome("reproduced", meas, "late ~ 7, early ~ 6", "")
-    if abs(late - (R + 1)) < 0.5:
-        return Outcome("inconclusive", meas, "late ~ 7, early ~ 6", "the early state peaks near 7 too: no discrimination")
-    return Outcome("not_reproduced", meas, "late ~ 7, early ~ 6", "")
+    (early, _), (late, height) = (_nearest_peak(r, g.g.isel(state=k).values, R) for k in (0, -1))
+    meas = {"late_peak": round(late, 2), "late_height": round(height, 2), "early_peak": round(early, 2)}
+    ok = abs(late - (R + 1)) < 0.5 and height >= 2
+    return Outcome("reproduced" if ok else "not_reproduced", meas, "late peak at 7 +- 0.5, height >= 2", "")
 
 
-@claim("fig10.contact_falls_with_Phi", "fig10", "the contact peak of g(r) at r = d^l diminishes as Phi increases",
-       "late contact value of g at each Phi present", "strictly decreasing over Phi = 0.54, 0.57, 0.60, 0.63",
-       "no trend", tuple(f"rdf(Phi={p:g}, R=6)" for p in paper.LEES_EDWARDS_PHI))
+@claim("fig10.contact_falls_with_Phi", "fig10", "At the lowest solids volume fraction of Phi = 0.54, there is a "
+       "pronounced peak at r = d^l ... As Phi increases, this peak diminishes then disappears",
+       f"late g at contact (|r - d^l| < {CONTACT:g} d^s) at each Phi present",
+       "strictly decreasing over Phi = 0.54, 0.57, 0.60, 0.63", "no trend, or a rising contact peak",
+       tuple(f"rdf(Phi={p:g}, R=6)" for p in paper.LEES_EDWARDS_PHI))
 def _fig10_contact(ctx):
-    from . import rdf
-
     vals = {}
     for Phi in paper.LEES_EDWARDS_PHI:
         try:
             g, r, R = _rdf_states(ctx, Phi)
         except MissingDataError:
             continue
-        vals[Phi] = rdf.contact_value(r, g.g.isel(state=-1).values, d_l=R)
+        vals[Phi] = _contact(r, g.g.isel(state=-1).values, R)
     meas = {f"{p:g}": round(v, 3) for p, v in vals.items()}
     ps = sorted(vals)
     falls = all(vals[a] > vals[b] for a, b in zip(ps, ps[1:]))
@@ -541,8 +847,9 @@ def _late_layers(ctx, Phi: float) -> float:
     return float(np.median(n[t >= t[-1] - 10]))
 
 
-@claim("fig10.no_layering_at_0.54", "fig10", "no layering at Phi = 0.54", "median §3.1 layer count over the last 10 "
-       "strain units at Phi = 0.54, against Phi = 0.63", "count at 0.54 < 2 while 0.63 is layered (>= 2)",
+@claim("fig10.no_layering_at_0.54", "fig10", "At Phi = 0.54, the flow is largely disordered and layering does not "
+       "occur", "median §3.1 layer count over the last 10 strain units at Phi = 0.54, against Phi = 0.63",
+       "count at 0.54 < 2 while 0.63 is layered (>= 2)",
        "the layered Phi = 0.63 run", ("spacetime(Phi=0.54, R=6)", "spacetime(Phi=0.63, R=6)"))
 def _fig10_dilute(ctx):
     lo, hi = _late_layers(ctx, 0.54), _late_layers(ctx, 0.63)
@@ -552,9 +859,10 @@ def _fig10_dilute(ctx):
     return Outcome("reproduced" if lo < 2 else "not_reproduced", meas, "0.54 < 2 <= 0.63", "")
 
 
-@claim("fig10.layering_grows_with_Phi", "fig10", "layering is less likely in more dilute flows", "median late layer "
-       "count at the lowest and highest Phi present", "count(Phi max) > count(Phi min)", "no Phi dependence",
-       tuple(f"spacetime(Phi={p:g}, R=6)" for p in paper.LEES_EDWARDS_PHI))
+@claim("fig10.layering_grows_with_Phi", "fig10", "layering not only depends on R and phi^s, but also on the solids "
+       "volume fraction Phi, with layering less likely in more dilute flows",
+       "median late layer count at the lowest and highest Phi present", "count(Phi max) > count(Phi min)",
+       "no Phi dependence", tuple(f"spacetime(Phi={p:g}, R=6)" for p in paper.LEES_EDWARDS_PHI))
 def _fig10_trend(ctx):
     vals = {}
     for Phi in paper.LEES_EDWARDS_PHI:
@@ -585,6 +893,8 @@ def _steady_layers(ctx, R: int):
 
 
 def _range_claim(ctx, R: int) -> Outcome:
+    """§3.1: the local (broad, c = 0.8 d^l) phi^s at the layers of the steady runs spans the paper's range.  No
+    layer in any steady run contradicts the claim (layering absent); no steady run leaves it open."""
     lo_p, hi_p = paper.LAYERING_RANGE[R]
     res, steady, why = _steady_layers(ctx, R)
     use = steady or list(res)  # no steady run: every run, for information (ungated)
@@ -592,123 +902,195 @@ def _range_claim(ctx, R: int) -> Outcome:
     meas = None if not len(vals) else {"min": round(float(vals.min()), 3), "max": round(float(vals.max()), 3)}
     if meas and not steady:
         meas["ungated"] = True
-    if not len(vals) or not steady:
-        return Outcome("inconclusive", meas, [lo_p, hi_p], _gate_note(why) or "no layers in the steady runs")
+    if not steady:
+        return Outcome("inconclusive", meas, [lo_p, hi_p], _gate_note(why) or "no runs")
+    if not len(vals):
+        return Outcome("inconclusive" if why else "not_reproduced", meas, [lo_p, hi_p],
+                       "no §3.1 layer in any steady run" + (f"; {_gate_note(why)}" if why else ""))
     ok = abs(vals.min() - lo_p) <= 0.05 and abs(vals.max() - hi_p) <= 0.05
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, [lo_p, hi_p],
                    _gate_note(why))
 
 
-claim("fig19.layering_range_R6", "fig19", "layers form for 0.28 < phi^s < 0.86 at R = 6", "local phi^s (c = 0.8 d^l) "
-      "at the §3.1 layers of the steady runs", "min and max within 0.05 of the paper's range",
-      "the other size ratio's range", ("cgscan(R=6, theta=25)", P6))(lambda ctx: _range_claim(ctx, 6))
-claim("fig19.layering_range_R3", "fig19", "layers form for 0.32 < phi^s < 0.76 at R = 3", "local phi^s (c = 0.8 d^l) "
-      "at the §3.1 layers of the steady runs", "min and max within 0.05 of the paper's range",
-      "the other size ratio's range", ("cgscan(R=3, theta=25)", P3))(lambda ctx: _range_claim(ctx, 3))
+claim("fig19.layering_range_R6", "fig19", "for R = 6, layering emerges within the range 0.28 <~ phi^s <~ 0.86",
+      "local phi^s (c = 0.8 d^l) at the §3.1 layers of the steady runs", "min and max within 0.05 of the paper's range",
+      "the other size ratio's range; no layers at all", ("cgscan(R=6, theta=25)", P6))(lambda ctx: _range_claim(ctx, 6))
+claim("fig19.layering_range_R3", "fig19", "the layering appears over a narrower range of concentrations, approximately "
+      "0.32 <~ phi^s <~ 0.76 at this size ratio", "local phi^s (c = 0.8 d^l) at the §3.1 layers of the steady runs",
+      "min and max within 0.05 of the paper's range", "the other size ratio's range; no layers at all",
+      ("cgscan(R=3, theta=25)", P3))(lambda ctx: _range_claim(ctx, 3))
 
 
-@claim("fig12.layer_spacing", "fig12", "the layers are separated by about d^l + d^s", "median spacing of the §3.1 "
-       "layers of the steady R = 6 runs", "within 1 d^s of d^l + d^s = 7 d^s", "a random placement (no fixed "
-       "spacing)", ("cgscan(R=6, theta=25)", P6))
+@claim("fig12.layer_spacing", "fig12", "The separation between layers, measured as the distance between "
+       "large-particle centres in adjacent layers, is approximately constant and is equal to d^s + d^l",
+       "median spacing of the §3.1 layers of the steady R = 6 runs", "within 1 d^s of d^l + d^s = 7 d^s",
+       "another spacing inside §3.1's window d^l <= dz <= 1.5 d^l; no layers at all",
+       ("cgscan(R=6, theta=25)", P6))
 def _fig12_spacing(ctx):
     res, steady, why = _steady_layers(ctx, 6)
     use = steady or list(res)
     sp = np.concatenate([L.spacing[np.isfinite(L.spacing)] for pb, L in res.items() if pb in use] or [np.array([])])
-    if not len(sp):
-        return Outcome("inconclusive", None, 7.0, _gate_note(why) or "no layered steady run")
-    med = float(np.median(sp))
+    meas = {"median_spacing": round(float(np.median(sp)), 2), "n": len(sp)} if len(sp) else None
     if not steady:
-        return Outcome("inconclusive", {"median_spacing": round(med, 2), "n": len(sp), "ungated": True}, 7.0,
-                       _gate_note(why))
-    ok = abs(med - 7.0) <= 1.0
-    return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"),
-                   {"median_spacing": round(med, 2), "n": len(sp)}, 7.0, _gate_note(why))
+        return Outcome("inconclusive", meas and meas | {"ungated": True}, 7.0, _gate_note(why) or "no runs")
+    if not len(sp):
+        return Outcome("inconclusive" if why else "not_reproduced", None, 7.0,
+                       "no layered steady run" + (f"; {_gate_note(why)}" if why else ""))
+    ok = abs(meas["median_spacing"] - 7.0) <= 1.0
+    return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, 7.0, _gate_note(why))
 
 
-@claim("fig05.no_layers_before_120", "fig05", "the large particles are not layered at t = 120, layered later",
-       "§3.1 layer count of the R = 6, phibar = 0.4 space-time run at t = 120 and over its last 100 time units",
-       "count < 2 at t = 120 and median >= 2 late", "an always-layered (or never-layered) run",
-       ("spacetime(R=6, phibar=0.4, theta=25)", P6))
+@claim("fig05.no_layers_before_120", "fig05", "no layering is apparent after a short time ... With continued flow, "
+       "however, the system transitions into a layered structure",
+       "§3.1 layer count (5-frame averages) of the R = 6, phibar = 0.4 space-time run at t = 120 and over its last "
+       "100 time units", "count < 2 at t = 120 and median >= 2 late", "an always-layered (or never-layered) run",
+       ("spacetime(R=6, phibar=0.4, theta=25)",))
 def _fig05(ctx):
-    from . import layers
-
     st = ctx.load("spacetime", R=6, theta=25, phibar=0.4)
-    prof = ctx.profiles(6, 25)
-    if not np.any(np.isclose(prof.phibar.values, 0.4)):
-        return Outcome("inconclusive", None, "none at 120, >= 2 late", "phibar 0.4 not in the profiles series")
-    p = prof.sel(phibar=0.4)
-    n = min(len(st.z), len(p.z))
-    count = layers.count_over_time(st.z.values[:n], st.phi_s.values[:, :n], p.phi_s.values[:n], d_l=6.0, window=5)
-    t = st.t.values
+    t, count = _layer_counts(st, float(st.attrs["R"]), window=5)
+    if not len(t) or abs(t - 120.0).min() > 10:
+        return Outcome("inconclusive", None, "< 2 at 120, >= 2 late", "no counted frame within 10 of t = 120")
     i120 = int(np.argmin(abs(t - 120.0)))
-    late = count[(t >= t[-1] - 100) & (count >= 0)]
-    meas = {"at_120": int(count[i120]), "late_median": float(np.median(late))}
-    ok = count[i120] < 2 <= np.median(late)
+    meas = {"at_120": int(count[i120]), "late_median": float(np.median(count[t >= t[-1] - 100]))}
+    ok = meas["at_120"] < 2 <= meas["late_median"]
     return Outcome("reproduced" if ok else "not_reproduced", meas, "< 2 at 120, >= 2 late", "")
 
 
-# --- the R scan and intruders (figures 3, 4) ----------------------------------------------------------------------
+# --- the R scan, intruders and the surface at every phibar (figures 3, 4, 18) --------------------------------------
 
 
-def _snapshot_surface(ctx, R: float, **sel) -> str:
+def _snapshot_phase(snap) -> str:
+    """Surface phase (§2.3) of the last frame of a snapshot, coarse-grained as the steady profiles (Appendix B)."""
     from . import phase
 
-    snap = ctx.load("snapshots", R=R, theta=25, **sel)
     return phase.surface_phase(phase.snapshot_column(snap))
 
 
-@claim("fig03.surface_flips_with_R", "fig03", "At fixed phibar = 0.7, increasing R ... large particles at the surface "
-       "for R <= 5, both at R = 5.4, and entirely absent from the surface at R = 6 and 7",
-       "surface phase (bidiseg.phase) of the last snapshot of each phibar = 0.7 run",
-       "large for R <= 5, small for R >= 6", "one phase for every R",
-       tuple(f"snapshots(R={R:g}, phibar=0.7, theta=25)" for R in paper.FIGURE3_R))
+#: §2.2 on figure 3 (phibar = 0.7): a surface layer of large grains thinning with R up to R = 5, both species at the
+#: surface at R = 5.4, large grains absent from it at R = 6 and 7 (R = 5.2, 5.6 are shown but not described)
+FIG3_SURFACE = {2: "large", 3: "large", 4: "large", 5: "large", 5.4: "neither", 6: "small", 7: "small"}
+
+
+@claim("fig03.surface_flips_with_R", "fig03", "increasing R from 2 progressively reduces the thickness of the surface "
+       "layer of large ... At R = 5.4, there is no longer a distinct surface layer of large particles, with both "
+       "small and large particles lying at the surface ... (to 6 and 7) the large particles are concentrated towards "
+       "the flow base, and are entirely absent from the surface",
+       "surface phase (bidiseg.phase) of the last snapshot of each phibar = 0.7 run, each run gated",
+       "large for R <= 5, neither at 5.4, small for R = 6, 7", "one phase for every R; the scan flipped",
+       tuple(f"snapshots(R={R:g}, phibar=0.7, theta=25)" for R in FIG3_SURFACE))
 def _fig03(ctx):
-    got = {}
-    for R in paper.FIGURE3_R:
+    got, why, fails = {}, {}, []
+    for R, want in FIG3_SURFACE.items():
         try:
-            got[R] = _snapshot_surface(ctx, R, phibar=0.7)
+            snap = ctx.load("snapshots", R=R, theta=25, phibar=0.7)
         except MissingDataError:
-            pass
-    expect = {R: ("large" if R <= 5 else "small") for R in paper.FIGURE3_R if R <= 5 or R >= 6}
-    wrong = [R for R in got if R in expect and got[R] != expect[R]]
-    meas = {f"{R:g}": s for R, s in got.items()}
-    missing = [R for R in paper.FIGURE3_R if R not in got]
-    if wrong:
-        return Outcome("not_reproduced", meas, {f"{R:g}": s for R, s in expect.items()}, f"R {wrong} differ")
-    if missing:
-        return Outcome("inconclusive", meas, {f"{R:g}": s for R, s in expect.items()}, f"R {missing} not regenerated")
-    return Outcome("reproduced", meas, {f"{R:g}": s for R, s in expect.items()}, "")
+            continue
+        got[R] = _snapshot_phase(snap)
+        steady, reason = snapshot_gate(ctx, snap, R, 0.7)
+        if not steady:
+            why[R] = reason
+        elif got[R] != want:
+            fails.append(R)
+    absent = [R for R in FIG3_SURFACE if R not in got]
+    return _tally({f"{R:g}": s for R, s in got.items()}, {f"{R:g}": s for R, s in FIG3_SURFACE.items()}, fails,
+                  absent, why, label="R")
 
 
-@claim("fig04.intruders_sink_above_4", "fig04", "For R >~ 4 isolated large particles (intruders) sink towards the "
-       "base", "height of the single intruder above the base over the flow depth, last sample, per R",
-       "below mid-depth for R >= 4.4, above for R <= 3.8", "every intruder at the surface (the R = 3 behaviour)",
-       tuple(f"snapshots(R={R:g}, intruder=1, theta=25)" for R, pb, _ in dict.fromkeys(paper.TABLE2) if pb is None))
+INTRUDER_R = tuple(sorted({R for R, pb, _ in paper.TABLE2 if pb is None}))
+
+
+def _intruder_height(snap) -> float:
+    """Height of the single large grain over the flow depth (99th percentile of the grains' heights), frame mean."""
+    big = snap.species.values[0] == 1
+    z = snap.z.values
+    return float(np.mean(z[:, big].mean(axis=1) / np.percentile(z, 99, axis=1)))
+
+
+@claim("fig04.intruders_sink_above_4", "fig04", "the intruder remains at or just below the surface for R <= 3.8 and "
+       "sinks towards the base for R >= 4",
+       "height of the single intruder above the base over the flow depth (frame mean), per R, each run gated",
+       "above mid-depth for R <= 3.8, below it for R >= 4", "every intruder near the surface (the R = 3 behaviour)",
+       tuple(f"snapshots(R={R:g}, intruder=1, theta=25)" for R in INTRUDER_R))
 def _fig04(ctx):
-    heights = {}
-    for R in sorted({R for R, pb, _ in paper.TABLE2 if pb is None}):
+    heights, why, fails = {}, {}, []
+    for R in INTRUDER_R:
         try:
             snap = ctx.load("snapshots", R=R, theta=25, intruder=1)
         except MissingDataError:
             continue
-        s = snap.isel(frame=-1)
-        big = s.species.values == 1
-        heights[R] = float(s.z.values[big].mean() / np.percentile(s.z.values, 99))
-    meas = {f"{R:g}": round(v, 2) for R, v in heights.items()}
-    wrong = [R for R, v in heights.items() if (R >= 4.4 and v > 0.5) or (R <= 3.8 and v < 0.5)]
-    all_R = sorted({R for R, pb, _ in paper.TABLE2 if pb is None})
-    if wrong:
-        return Outcome("not_reproduced", meas, "sink for R >= 4.4, rise for R <= 3.8", f"R {wrong}")
-    if len(heights) < len(all_R):
-        return Outcome("inconclusive", meas, "sink for R >= 4.4, rise for R <= 3.8",
-                       f"R {[R for R in all_R if R not in heights]} not regenerated")
-    return Outcome("reproduced", meas, "sink for R >= 4.4, rise for R <= 3.8", "")
+        heights[R] = _intruder_height(snap)
+        steady, reason = snapshot_gate(ctx, snap, R)
+        if not steady:
+            why[R] = reason
+        elif (heights[R] > 0.5) != (R < 4):
+            fails.append(R)
+    absent = [R for R in INTRUDER_R if R not in heights]
+    return _tally({f"{R:g}": round(v, 2) for R, v in heights.items()}, "above 0.5 for R <= 3.8, below for R >= 4",
+                  fails, absent, why, label="R")
+
+
+def _series_snapshots(ctx, R: int) -> tuple[dict, dict, list]:
+    """Surface phase of the last snapshot of each run of the 25-degree series at R (figures 1, 18), the runs not
+    gated in (:func:`snapshot_gate`) and the phibar not regenerated."""
+    got, why = {}, {}
+    for pb in paper.PHIBARS:
+        try:
+            snap = ctx.load("snapshots", R=R, theta=25, phibar=pb)
+        except MissingDataError:
+            continue
+        got[pb] = _snapshot_phase(snap)
+        steady, reason = snapshot_gate(ctx, snap, R, pb)
+        if not steady:
+            why[pb] = reason
+    return got, why, [pb for pb in paper.PHIBARS if pb not in got]
+
+
+SNAPS3 = tuple(f"snapshots(R=3, phibar={pb:g}, theta=25)" for pb in paper.PHIBARS)
+SNAPS6 = tuple(f"snapshots(R=6, phibar={pb:g}, theta=25)" for pb in paper.PHIBARS)
+
+
+@claim("fig18.R3.large_surface_everywhere", "fig18", "For R = 3, both the DEM snapshots and the continuum solution "
+       "(figure 18a,b) show large particles consistently accumulating at the surface across all values of phi^s",
+       "surface phase of the last snapshot of every R = 3 run (gated by its series), beside the Table 1 cubic's",
+       "large at every phibar, as the cubic (phi_n = 1.28 > 1)", "a small or mixed surface at some phibar",
+       SNAPS3 + (P3,))
+def _fig18_r3(ctx):
+    got, why, absent = _series_snapshots(ctx, 3)
+    model = {f"{pb:g}": _model_surface("cubic", 3, pb) for pb in paper.PHIBARS}
+    fails = [pb for pb, s in got.items() if pb not in why and s != "large"]
+    return _tally({f"{pb:g}": s for pb, s in got.items()}, {"dem": "large", "cubic_model": model}, fails, absent, why)
+
+
+@claim("fig18.R6.surface_switches", "fig18", "at R = 6, red and grey triangles appear in the top left and right "
+       "corners, respectively (figure 18c,d), indicating that either large or small particles accumulate at the "
+       "surface depending on phi^s",
+       "surface phase of the last snapshot of every R = 6 run (gated by its series), in order of phibar",
+       "large at the lowest phibar, small at the highest, no large surface above a small one (one switch, as the "
+       "Table 1 cubic between 0.5 and 0.6)", "one phase throughout (the R = 3 behaviour); the switch reversed",
+       SNAPS6 + (P6,))
+def _fig18_r6(ctx):
+    got, why, absent = _series_snapshots(ctx, 6)
+    meas = {f"{pb:g}": s for pb, s in got.items()}
+    model = {f"{pb:g}": _model_surface("cubic", 6, pb) for pb in paper.PHIBARS}
+    expected = {"dem": "large ... small, one switch", "cubic_model": model}
+    seq = [got[pb] for pb in sorted(got) if pb not in why]  # the steady runs, in order of phibar
+    reversed_ = [i for i, s in enumerate(seq) if s == "large" and "small" in seq[:i]]
+    if reversed_:
+        return Outcome("not_reproduced", meas, expected, "a large surface above a small one in phibar")
+    note = "; ".join(x for x in (_gate_note(why), f"not regenerated: phibar {absent}" if absent else "") if x)
+    if note:
+        return Outcome("inconclusive", meas, expected, note)
+    if seq[0] != "large" or seq[-1] != "small":
+        return Outcome("not_reproduced", meas, expected, "no switch from a large to a small surface")
+    return Outcome("reproduced", meas, expected, "")
 
 
 # --- the extracted flux (figure 16) ----------------------------------------------------------------------------
 
 
 def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
+    """(phi^s, f) points of the flux (6.1)-(6.2) extracted from the steady runs, spaced as §6 (3 d^s at R = 3,
+    5 d^s at R = 6); every run, ungated, when none is steady."""
     from . import fitting
 
     ds = ctx.profiles(R, 25)
@@ -723,11 +1105,11 @@ def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
     return (np.vstack(pts) if pts else np.zeros((0, 2))), why
 
 
-@claim("fig16.R6.root_near_0.6", "fig16", "the measured flux changes sign close to phi_n ~ 0.6 at R = 6",
+@claim("fig16.R6.root_near_0.6", "fig16", "For R = 6, both functions exhibit a root near phi^s ~ 0.6, matching the "
+       "reversal point observed in figure 16(b)",
        "sign of the extracted f (6.1) for 0.05 < phi^s < 0.5 and 0.7 < phi^s < 0.95, steady R = 6 runs",
        "mean f > 0 below (small grains down, as at R = 3) and < 0 above (small grains pushed up)",
-       "one sign throughout (the R = 3 flux)",
-       (P6,))
+       "one sign throughout (the R = 3 flux)", (P6,))
 def _fig16_root(ctx):
     e, why = _extracted(ctx, 6)
     below, above = e[(e[:, 0] > 0.05) & (e[:, 0] < 0.5)], e[(e[:, 0] > 0.7) & (e[:, 0] < 0.95)]
@@ -743,20 +1125,23 @@ def _fig16_root(ctx):
 
 @claim("fig16.R3.larger_magnitude", "fig16", "the magnitude of the flux is significantly larger for R = 3 than for "
        "R = 6 (figure 16), indicating weaker segregation at higher size ratios",
-       "mean |f| of the extracted flux (6.1) over 0.1 < phi^s < 0.9 at R = 3 and R = 6 (steady runs)",
-       "mean |f| at R = 3 > at R = 6", "equal magnitudes", (P3, P6))
+       "mean |f| of the extracted flux (6.1) over 0.1 < phi^s < 0.9 at R = 3 and R = 6 (steady runs), with the "
+       "standard error of each mean over its (spaced) points",
+       f"mean |f| at R = 3 - at R = 6 > {K_SIGMA:g} standard errors of the difference", "equal magnitudes", (P3, P6))
 def _fig16_magnitude(ctx):
     e3, why3 = _extracted(ctx, 3)
     e6, why6 = _extracted(ctx, 6)
-    inner = [e[(e[:, 0] > 0.1) & (e[:, 0] < 0.9), 1] for e in (e3, e6)]
+    inner = [np.abs(e[(e[:, 0] > 0.1) & (e[:, 0] < 0.9), 1]) for e in (e3, e6)]
+    expected = f"R = 3 > R = 6 by > {K_SIGMA:g} standard errors"
     if min(len(x) for x in inner) < 3:
-        return Outcome("inconclusive", None, "R = 3 > R = 6", "too few points")
-    m3, m6 = (float(np.mean(np.abs(x))) for x in inner)
-    meas = {"mean_abs_f_R3": round(m3, 4), "mean_abs_f_R6": round(m6, 4)}
-    why = {**{("R3", k): v for k, v in why3.items()}, **{("R6", k): v for k, v in why6.items()}}
-    if why:
-        return Outcome("inconclusive", meas | {"ungated": True}, "R = 3 > R = 6", "runs not gated in at R = 3 or 6")
-    return Outcome("reproduced" if m3 > m6 else "not_reproduced", meas, "R = 3 > R = 6", "")
+        return Outcome("inconclusive", None, expected, "too few points")
+    (m3, s3), (m6, s6) = ((float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x)))) for x in inner)
+    diff, se = m3 - m6, float(np.hypot(s3, s6))
+    meas = {"mean_abs_f_R3": round(m3, 4), "mean_abs_f_R6": round(m6, 4), "difference": round(diff, 4),
+            "stderr": round(se, 4)}
+    if why3 or why6:
+        return Outcome("inconclusive", meas | {"ungated": True}, expected, "runs not gated in at R = 3 or 6")
+    return Outcome("reproduced" if diff > K_SIGMA * se else "not_reproduced", meas, expected, "")
 
 
 # --- the ledger --------------------------------------------------------------------------------------------------
