@@ -111,3 +111,17 @@ def test_cli_checkpoint(tmp_path, capsys):
     assert "1 run(s) checkpointed" in capsys.readouterr().out
     assert cli.main(["checkpoint", "save", "--runs", str(tmp_path / "nope")]) == 2
     assert "no such directory" in capsys.readouterr().err
+
+
+def test_snapshot_of_a_run_stopped_between_state_and_rename_takes_restart_tmp(tmp_path):
+    run = _fake_run(tmp_path / "runs")
+    new = os.urandom(4096)
+    (run / "restart.tmp").write_bytes(new)
+    st = json.loads((run / "state.json").read_text())
+    st["restart_sha256"] = hashlib.sha256(new).hexdigest()
+    (run / "state.json").write_text(json.dumps(st))
+    assert checkpoint._snapshot(run, tries=1)["restart.bin"] == new
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    checkpoint.restore_all(tmp_path / "b", tmp_path / "inflight")
+    checkpoint.verify_restart(tmp_path / "b" / run.name)
+    assert (tmp_path / "b" / run.name / "restart.bin").read_bytes() == new

@@ -127,8 +127,10 @@ def test_interrupted_run_resumes_elsewhere_from_its_checkpoint(tmp_path, monkeyp
         regenerate(sc, tmp_path / "bad", progress=False)
     d2 = regenerate(sc, tmp_path / "b", progress=False)
     st2 = json.loads((d2 / "state.json").read_text())
-    assert st2["stage"] == "done" and st2["history"][0] == st["history"][0]
-    assert len(json.loads((d2 / "provenance.json").read_text())["launches"]) == 2
+    assert st2["stage"] == "done" and st2["wall"] > st["wall"]
+    first = json.loads((d / "provenance.json").read_text())["launches"][0]
+    launches = json.loads((d2 / "provenance.json").read_text())["launches"]
+    assert len(launches) == 2 and launches[0] == first  # it resumed the checkpointed run, not a fresh one
 
 
 def test_smoke_intruder_scene(tmp_path):

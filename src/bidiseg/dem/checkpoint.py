@@ -42,8 +42,9 @@ class CheckpointError(RuntimeError):
 def _snapshot(run: Path, tries: int = 20) -> dict[str, bytes]:
     """Read the resume files of ``run`` such that restart and state come from the same chunk.
 
-    The worker writes the restart, then the state, which names the restart's SHA-256 (older workers: no
-    checksum, then the restart must be no newer than the state and neither may change while read)."""
+    The worker writes ``restart.tmp``, then the state naming its SHA-256, then renames it to ``restart.bin``; a run
+    stopped between the last two is taken with ``restart.tmp`` (older workers: no checksum, then the restart must be
+    no newer than the state and neither may change while read)."""
     for _ in range(tries):
         m0 = {n: (run / n).stat().st_mtime_ns for n in ("restart.bin", "state.json")}
         blobs = {n: (run / n).read_bytes() for n in RESUME_FILES if (run / n).exists()}
@@ -52,6 +53,10 @@ def _snapshot(run: Path, tries: int = 20) -> dict[str, bytes]:
         want = state.get("restart_sha256")
         if want is not None:
             if hashlib.sha256(blobs["restart.bin"]).hexdigest() == want:
+                return blobs
+            tmp = run / "restart.tmp"  # stopped between writing the state and renaming its restart: that one
+            if tmp.exists() and hashlib.sha256(data := tmp.read_bytes()).hexdigest() == want:
+                blobs["restart.bin"] = data
                 return blobs
         elif m0 == m1 and m0["restart.bin"] <= m0["state.json"]:
             return blobs
