@@ -54,7 +54,7 @@ BACKOFF = 0.5  # s, the first wait before a retry; doubled after each failed att
 #: (these machines have no internet); a file not listed here is checked against the record when downloaded only.
 KNOWN_HASHES: dict[str, str] = {}
 HINT = ("use the archive shipped in data/ (`bidiseg data list`) or regenerate the data with LAMMPS "
-        "(`bidiseg regenerate SCENE --tier laptop`)")
+        "(`bidiseg regenerate SCENE --tier mini`)")
 
 
 class NotInRecordError(FileNotFoundError, LookupError):
