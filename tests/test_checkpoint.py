@@ -65,15 +65,21 @@ def test_corrupt_restart_names_the_recovery(tmp_path):
         checkpoint.verify_restart(run)
 
 
-def test_interrupted_save_is_completed(tmp_path):
-    """The worker writes the state (naming the new checksum) before renaming restart.tmp: a run stopped
-    between the two resumes from restart.tmp."""
+def _stopped_between_state_and_rename(tmp_path):
+    """A run whose worker wrote the state naming a new restart.tmp, then stopped before renaming it."""
     run = _fake_run(tmp_path / "runs")
     new = os.urandom(4096)
     (run / "restart.tmp").write_bytes(new)
     st = json.loads((run / "state.json").read_text())
     st["restart_sha256"] = hashlib.sha256(new).hexdigest()
     (run / "state.json").write_text(json.dumps(st))
+    return run, new
+
+
+def test_interrupted_save_is_completed(tmp_path):
+    """The worker writes the state (naming the new checksum) before renaming restart.tmp: a run stopped
+    between the two resumes from restart.tmp."""
+    run, new = _stopped_between_state_and_rename(tmp_path)
     checkpoint.verify_restart(run)
     assert (run / "restart.bin").read_bytes() == new and not (run / "restart.tmp").exists()
 
@@ -114,12 +120,7 @@ def test_cli_checkpoint(tmp_path, capsys):
 
 
 def test_snapshot_of_a_run_stopped_between_state_and_rename_takes_restart_tmp(tmp_path):
-    run = _fake_run(tmp_path / "runs")
-    new = os.urandom(4096)
-    (run / "restart.tmp").write_bytes(new)
-    st = json.loads((run / "state.json").read_text())
-    st["restart_sha256"] = hashlib.sha256(new).hexdigest()
-    (run / "state.json").write_text(json.dumps(st))
+    run, new = _stopped_between_state_and_rename(tmp_path)
     assert checkpoint._snapshot(run, tries=1)["restart.bin"] == new
     checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
     checkpoint.restore_all(tmp_path / "b", tmp_path / "inflight")
