@@ -137,6 +137,18 @@ def series_gate(ds, phibar: float) -> tuple[bool, str]:
     (passes, reason); a run without per-sample data never passes."""
     if "phi_s_samples" not in ds.data_vars:
         return False, "no per-sample data (series archived before they were kept)"
+    if "initial_condition" in ds.phi_s_samples.dims:  # two-sided (§2.1): the stored certificate decides
+        import json
+
+        cert = json.loads(ds.attrs.get("steady_certificate", "{}")).get(f"{phibar:g}")
+        if cert is None:
+            return False, "no steady certificate for this phibar"
+        if cert["certified"]:
+            return True, "steady: certified from both starts"
+        return False, "not certified steady: " + cert.get("reason", (
+            f"starts {cert['initial_conditions']}, rate tests "
+            + ", ".join(f"{ic} {'passed' if rt['steady'] else 'failed'}" for ic, rt in cert["rate_tests"].items())
+            + (f", chi = {cert['chi']:.1f} between them" if "chi" in cert else "")))
     s = ds.phi_s_samples.sel(phibar=phibar).values
     keep = np.any(np.isfinite(s), axis=1)
     if keep.sum() < 4:

@@ -132,12 +132,123 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
 
 
 def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
-    """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance."""
+    """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance.
+
+    Parameters
+    ----------
+    run_dirs : list of Path
+        Finished chute runs sharing R, theta and tier; at most one per (phibar, initial condition).
+    c : float, optional
+        Coarse-graining width in d^s (default 0.8 d^l).
+
+    Returns
+    -------
+    xarray.Dataset
+        One run per phibar (every run small-on-top): the ``profiles`` schema.  With both initial conditions of
+        §2.1 (tier ``deep``, ``paper``), see :func:`two_sided_series`: the series profile is their mean, each
+        start's profiles and samples are kept along ``initial_condition``, and ``steady_certificate`` says which
+        phibar are certified steady.
+    """
+    ics = {run_info(Path(d))[0].flow.initial_condition for d in run_dirs}
+    if ics != {"small_on_top"}:
+        return two_sided_series(run_dirs, c)
+    return _one_sided_series(run_dirs, c)
+
+
+#: §2.1's two starts, in the order of the ``initial_condition`` dimension
+INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
+#: per-run variables of a series, kept per start as ``<name>_ic`` in a two-sided series
+PER_START_VARS = ("phi_s", "h", "bulk_Phi", "slip", "n_large")
+#: per-sample variables, which gain an ``initial_condition`` dimension after phibar in a two-sided series
+PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "t_sample")
+
+
+def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
+    """A series whose phibar were each run from both starts of §2.1 (small on top, large on top).
+
+    ``phi_s``, ``Phi``, ``u``, ``h``, ``bulk_Phi``, ``slip``, ``n_large`` are the mean over the starts present;
+    ``<var>_ic`` keep each start's value (``phi_s_ic``, ``h_ic``, ... over ``initial_condition``), and the
+    per-sample data (``phi_s_samples``, ``z_com``, ``t_sample``) gain an ``initial_condition`` dimension.  The
+    attribute ``steady_certificate`` is JSON keyed by phibar (``"0.5"``): bidiseg.steadiness.certificate of its
+    starts (each start's segregation-rate test, max |delta phi^s| between them, their noise, ``certified``).
+    The per-run attributes (scene, deck hash, wall time, ...) hold, per phibar, an object keyed by start.
+    A phibar run from one start only is kept, with NaN for the other, and is never certified."""
+    from .. import steadiness
+
+    by_ic: dict[str, list[Path]] = {}
+    for d in run_dirs:
+        by_ic.setdefault(run_info(Path(d))[0].flow.initial_condition, []).append(Path(d))
+    parts = {ic: _one_sided_series(by_ic[ic], c) for ic in INITIAL_CONDITIONS if ic in by_ic}
+    first = next(iter(parts.values()))
+    for ic, ds in parts.items():
+        for a in ("R", "theta", "tier", "c"):
+            if ds.attrs[a] != first.attrs[a]:
+                raise ValueError(f"the {ic} runs differ from the others in {a}: {ds.attrs[a]!r} vs {first.attrs[a]!r}")
+    phibar = np.array(sorted({float(pb) for ds in parts.values() for pb in ds.phibar.values}))
+    nz = max(ds.sizes["z"] for ds in parts.values())
+    n_samp = max(ds.sizes["sample"] for ds in parts.values())
+    ics = list(INITIAL_CONDITIONS)  # always both, NaN for a start not run: merged series line up
+
+    def stacked(var: str) -> np.ndarray:
+        """(phibar, initial_condition, ...) array of ``var`` over the starts, NaN where a start is missing."""
+        tail = {"z": nz, "sample": n_samp}
+        dims = first[var].dims[1:]
+        out = np.full((len(phibar), len(ics)) + tuple(tail[d] for d in dims), np.nan)
+        for j, ic in enumerate(ics):
+            ds = parts.get(ic)
+            for k, pb in enumerate(phibar if ds is not None else ()):
+                if pb in ds.phibar.values:
+                    v = np.asarray(ds[var].sel(phibar=pb).values, float)
+                    out[(k, j) + tuple(slice(0, n) for n in v.shape)] = v
+        return out
+
+    def ic_mean(a: np.ndarray) -> np.ndarray:
+        """Mean over the starts present (NaN where none is)."""
+        n = np.sum(np.isfinite(a), axis=1)
+        return np.where(n > 0, np.nansum(a, axis=1) / np.maximum(n, 1), np.nan)
+
+    data = {}
+    for var in ("phi_s", "Phi", "u", "h", "bulk_Phi", "slip", "n_large"):
+        arr = stacked(var)
+        data[var] = (("phibar",) + first[var].dims[1:], ic_mean(arr))
+        if var in PER_START_VARS:
+            data[f"{var}_ic"] = (("phibar", "initial_condition") + first[var].dims[1:], arr)
+    for var in PER_SAMPLE_VARS:
+        data[var] = (("phibar", "initial_condition") + first[var].dims[1:], stacked(var))
+    cert = {}
+    for k, pb in enumerate(phibar):
+        runs = {}
+        for j, ic in enumerate(ics):
+            s = data["phi_s_samples"][1][k, j]
+            keep = np.any(np.isfinite(s), axis=1)
+            if keep.any():
+                runs[ic] = (s[keep], data["t_sample"][1][k, j][keep], data["z_com"][1][k, j][keep])
+        try:
+            cert[f"{pb:g}"] = steadiness.certificate(runs)
+        except ValueError as err:
+            cert[f"{pb:g}"] = {"initial_conditions": sorted(runs), "certified": False, "reason": str(err)}
+    attrs = dict(first.attrs)
+    for a in (*PER_RUN_LISTS, *PER_RUN_DICTS):
+        if a not in first.attrs:
+            continue
+        per = {ic: _per_run(ds) for ic, ds in parts.items()}
+        vals = [{ic: per[ic].get(f"{pb:g}", {}).get(a) for ic in per} for pb in phibar]
+        attrs[a] = json.dumps(vals if a in PER_RUN_LISTS else dict(zip((f"{pb:g}" for pb in phibar), vals)))
+    attrs["steady_certificate"] = json.dumps(cert)
+    attrs["title"] = attrs["title"].replace("Steady phi_s(z) profiles", "Steady phi_s(z) profiles from both starts")
+    return xr.Dataset(data, coords={"phibar": phibar, "initial_condition": ics, "z": np.arange(nz) * DZ}, attrs=attrs)
+
+
+def _one_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
+    """:func:`series` of runs with one start each (one run per phibar)."""
     infos = [run_info(d) for d in run_dirs]
     scenes = [i[0] for i in infos]
     R, theta, tier = scenes[0].particles.R, scenes[0].flow.theta, scenes[0].tier
     if any((s.particles.R, s.flow.theta, s.tier) != (R, theta, tier) for s in scenes):
         raise ValueError("a series must share R, theta and tier (never mix tiers silently)")
+    pbs = [s.particles.phibar for s in scenes]
+    if len(set(pbs)) != len(pbs):
+        raise ValueError(f"two runs share a phibar in one start's series: {sorted(pbs)}")
     profs = [chute_profile(d, c) for d in run_dirs]
     nz = max(len(p.z) for p in profs)
     z = np.arange(nz) * DZ
@@ -438,7 +549,7 @@ def _provenance(scene: Scene, launch: dict) -> dict:
 #: attributes of a series dataset that hold one value per phibar: JSON lists in phibar order, or JSON objects
 #: keyed by f"{phibar:g}"
 PER_RUN_LISTS = ("seeds", "ranks", "threads", "steady_detected_at", "wall_seconds", "n_atoms")
-PER_RUN_DICTS = ("scene", "deck_hash")
+PER_RUN_DICTS = ("scene", "deck_hash", "steady_certificate")
 
 
 def _per_run(ds: xr.Dataset) -> dict[str, dict[str, object]]:

@@ -1,0 +1,128 @@
+"""Two-sided steady states (§2.1, issue 13): a series run from both starts keeps each start along
+``initial_condition``, its profile is their mean, and ``steady_certificate`` certifies a phibar only when both
+starts are steady and agree -- checked on synthetic finished runs (no LAMMPS): a mixed, stationary state passes;
+starts that disagree, a drifting start and a missing start do not."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bidiseg.dem import catalogue, products
+
+R, PHIBAR = 3, 0.5
+N_SAMPLES = 10
+
+
+def _dump(path, step, z, d, typ, vx):
+    n = len(z)
+    rng = np.random.default_rng(step)
+    x, y = rng.uniform(0, 12, n), rng.uniform(0, 6, n)
+    rows = "\n".join(f"{i + 1} {int(t)} {di:.5f} {xi:.5f} {yi:.5f} {zi:.5f} {vi:.5f} 0 0"
+                     for i, (t, di, xi, yi, zi, vi) in enumerate(zip(typ, d, x, y, z, vx)))
+    path.write_text(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp ff\n"
+                    f"0 12\n0 6\n0 300\nITEM: ATOMS id type diameter x y z vx vy vz\n{rows}\n")
+
+
+def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR):
+    """A finished deep-tier run at R = 3, phibar = 0.5 with N_SAMPLES synthetic snapshots: small and large grains
+    uniformly mixed over 0-60 d^s, the large ones lifted by ``large_lift`` d^s and drifting by ``drift`` d^s per
+    sample."""
+    sc = catalogue.chute(R, phibar, 25, "deep", initial_condition=ic)
+    d = root / f"{sc.name}-{sc.key()}"
+    (d / "dumps").mkdir(parents=True)
+    (d / "scene.json").write_text(json.dumps(sc.spec()))
+    (d / "state.json").write_text(json.dumps({"stage": "done", "wall": 100.0, "n_atoms": 900, "steady_at": 500.0}))
+    (d / "provenance.json").write_text(json.dumps({"launches": [
+        {"lammps_version": "test", "deck_hash": "0" * 16, "ranks": 1, "threads": 1}]}))
+    base_z = np.full(50, 0.5)
+    _dump(d / "dumps" / "base.txt", 0, base_z, np.ones(50), np.ones(50), np.zeros(50))
+    rng = np.random.default_rng(seed)
+    n_s, n_l = 700, 26
+    for k in range(N_SAMPLES):
+        zs = rng.uniform(1, 61, n_s)
+        zl = np.clip(rng.uniform(1, 61, n_l) + large_lift + drift * k, 1, 61)
+        z = np.concatenate([zs, zl])
+        diam = np.concatenate([np.ones(n_s), np.full(n_l, 3.0)])
+        typ = np.concatenate([np.ones(n_s), np.full(n_l, 2)])
+        step = int((sc.flow.settle_time + 600 + 100 * k) / sc.contact.dt)
+        _dump(d / "dumps" / f"sample_{k:03d}.txt", step, z, diam, typ, z * 0.5)
+    return d
+
+
+def _cert(ds):
+    return json.loads(ds.attrs["steady_certificate"])[f"{PHIBAR:g}"]
+
+
+def test_two_starts_of_one_mixed_state_are_certified_and_averaged(tmp_path):
+    a = _fake_run(tmp_path, "small_on_top", seed=1)
+    b = _fake_run(tmp_path, "large_on_top", seed=2)
+    ds = products.series([a, b])
+    assert list(ds.initial_condition.values) == ["small_on_top", "large_on_top"]
+    assert ds.phi_s_samples.dims == ("phibar", "initial_condition", "sample", "z")
+    assert ds.h_ic.dims == ("phibar", "initial_condition")
+    both = ds.phi_s_ic.sel(phibar=PHIBAR).values
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning, match="empty slice"):
+        mean = np.nanmean(both, axis=0)
+    np.testing.assert_allclose(ds.phi_s.sel(phibar=PHIBAR).values, mean, equal_nan=True)
+    cert = _cert(ds)
+    assert cert["certified"], cert
+    assert cert["initial_conditions"] == ["large_on_top", "small_on_top"]
+    assert cert["max_abs_delta_phi_s"] > 0 and cert["noise"] > 0
+    scenes = json.loads(ds.attrs["scene"])[f"{PHIBAR:g}"]
+    assert set(scenes) == {"small_on_top", "large_on_top"} and scenes["large_on_top"].startswith("chute_R3_phi0.5_th25_largetop-")
+
+
+def test_starts_that_disagree_are_not_certified(tmp_path):
+    """The null: the two starts reached different states (large grains 15 d^s higher in one)."""
+    a = _fake_run(tmp_path, "small_on_top", seed=1)
+    b = _fake_run(tmp_path, "large_on_top", large_lift=15.0, seed=2)
+    cert = _cert(products.series([a, b]))
+    assert not cert["certified"] and cert["chi"] > 2, cert
+
+
+def test_a_drifting_start_is_not_certified(tmp_path):
+    """The null: one start still segregating (its large grains rise 1 d^s per sample)."""
+    a = _fake_run(tmp_path, "small_on_top", seed=1)
+    b = _fake_run(tmp_path, "large_on_top", drift=1.0, seed=2)
+    cert = _cert(products.series([a, b]))
+    assert not cert["certified"]
+    assert not cert["rate_tests"]["large_on_top"]["steady"] and cert["rate_tests"]["small_on_top"]["steady"]
+
+
+def test_one_start_alone_is_kept_but_never_certified(tmp_path):
+    b = _fake_run(tmp_path, "large_on_top", seed=2)
+    ds = products.series([b])
+    assert list(ds.initial_condition.values) == ["small_on_top", "large_on_top"]
+    assert np.isnan(ds.phi_s_ic.sel(phibar=PHIBAR, initial_condition="small_on_top")).all()
+    cert = _cert(ds)
+    assert not cert["certified"] and "one initial condition" in cert["reason"]
+
+
+def test_two_runs_of_one_start_at_one_phibar_are_refused(tmp_path):
+    a = _fake_run(tmp_path / "x", "small_on_top", seed=1)
+    b = _fake_run(tmp_path / "y", "small_on_top", seed=2)
+    with pytest.raises(ValueError, match="share a phibar"):
+        products.series([a, b])
+
+
+def test_the_series_gate_reads_the_certificate(tmp_path):
+    from bidiseg import steadiness
+
+    a = _fake_run(tmp_path, "small_on_top", seed=1)
+    good = products.series([a, _fake_run(tmp_path / "g", "large_on_top", seed=2)])
+    bad = products.series([a, _fake_run(tmp_path / "b", "large_on_top", drift=1.0, seed=2)])
+    assert steadiness.series_gate(good, PHIBAR) == (True, "steady: certified from both starts")
+    ok, reason = steadiness.series_gate(bad, PHIBAR)
+    assert not ok and "large_on_top failed" in reason
+
+
+def test_two_sided_series_merge_phibar_by_phibar(tmp_path):
+    """Archiving merges (never drops): a second phibar's pair joins the archived one, starts line up."""
+    old = products.series([_fake_run(tmp_path, "small_on_top", seed=1), _fake_run(tmp_path, "large_on_top", seed=2)])
+    new = products.series([_fake_run(tmp_path / "n", "large_on_top", seed=3, phibar=0.6)])
+    merged, log = products.merge_series(old, new, replace_if=lambda pb, run: True)
+    assert list(merged.phibar.values) == [0.5, 0.6] and any("added" in line for line in log)
+    np.testing.assert_array_equal(merged.phi_s_ic.sel(phibar=0.5).values, old.phi_s_ic.sel(phibar=0.5).values)
+    cert = json.loads(merged.attrs["steady_certificate"])
+    assert cert["0.5"]["certified"] and not cert["0.6"]["certified"]
