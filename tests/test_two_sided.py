@@ -32,7 +32,9 @@ def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR):
     d = root / f"{sc.name}-{sc.key()}"
     (d / "dumps").mkdir(parents=True)
     (d / "scene.json").write_text(json.dumps(sc.spec()))
-    (d / "state.json").write_text(json.dumps({"stage": "done", "wall": 100.0, "n_atoms": 900, "steady_at": 500.0}))
+    hist = [[sc.flow.settle_time + 10.0 * k, 20.0 + k, 30.0 + 0.1 * k] for k in range(60 + 5 * seed)]
+    (d / "state.json").write_text(json.dumps({"stage": "done", "wall": 100.0, "n_atoms": 900, "steady_at": 500.0,
+                                              "history": hist}))
     (d / "provenance.json").write_text(json.dumps({"launches": [
         {"lammps_version": "test", "deck_hash": "0" * 16, "ranks": 1, "threads": 1}]}))
     base_z = np.full(50, 0.5)
@@ -126,3 +128,15 @@ def test_two_sided_series_merge_phibar_by_phibar(tmp_path):
     np.testing.assert_array_equal(merged.phi_s_ic.sel(phibar=0.5).values, old.phi_s_ic.sel(phibar=0.5).values)
     cert = json.loads(merged.attrs["steady_certificate"])
     assert cert["0.5"]["certified"] and not cert["0.6"]["certified"]
+
+
+def test_the_flow_history_is_kept_per_start(tmp_path):
+    """The worker's per-chunk record (time, mean velocity, large-grain COM) reaches the dataset, in flow time and
+    d^s above the base top, per start; starts of different lengths are NaN-padded."""
+    ds = products.series([_fake_run(tmp_path, "small_on_top", seed=1), _fake_run(tmp_path, "large_on_top", seed=2)])
+    assert ds.t_history.dims == ("phibar", "initial_condition", "step") and ds.sizes["step"] == 70
+    small = ds.sel(phibar=PHIBAR, initial_condition="small_on_top")
+    assert float(small.t_history[0]) == 0.0 and np.isnan(small.t_history[-1])
+    np.testing.assert_allclose(small.u_history[:65], 20.0 + np.arange(65))
+    z_base = 0.5 + 0.5 * 1.0  # the synthetic base: unit grains at z = 0.5
+    np.testing.assert_allclose(small.z_com_history[:3], 30.0 + 0.1 * np.arange(3) - z_base)

@@ -125,7 +125,9 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: text of the code changes), so exactly the products it makes are rebuilt.  Version 1 is the code of
 #: 2026-12-13 (the archive was re-keyed once from source-text hashes to these numbers).
 #: profiles 2: each sample's phi_s(z), the large grains' centre of mass and the flow quality (bulk Phi, slip, n_large).
-PRODUCER_VERSIONS: dict[str, int] = {"profiles": 2, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+#: profiles 3: the flow stage's history (t, mean velocity, large-grain COM per chunk) and, where a tier runs both starts
+#: of §2.1, the initial_condition dimension and steady_certificate (products.two_sided_series).
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 3, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
                                      "field2d": 1}
 
 

@@ -86,6 +86,33 @@ def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
             "scene": scene, "state": state, "base_top": z_base, "n_large": int(np.sum(dumps[0]["type"] == 2))}
 
 
+#: the worker's flow-stage record, per chunk, as series variables over ``step``
+HISTORY_VARS = ("t_history", "u_history", "z_com_history")
+
+
+def flow_history(state: dict, scene: Scene, z_base: float) -> dict[str, np.ndarray]:
+    """The approach to steady state that the worker recorded once per chunk of the flow stage (state.json
+    ``history``): time from the start of the flow, mass-weighted mean down-slope velocity of the flowing grains
+    (d^s per (d^s/g)^(1/2)) and the large grains' centre of mass in d^s above the base top (as ``z_com``).
+
+    Parameters
+    ----------
+    state : dict
+        The run's state.json.
+    scene : Scene
+        Its scene (for the settle time).
+    z_base : float
+        The base top (:func:`base_top`), the origin of z.
+
+    Returns
+    -------
+    dict
+        ``t_history``, ``u_history``, ``z_com_history``: 1-d arrays of one length (empty without a history).
+    """
+    h = np.asarray(state.get("history") or np.zeros((0, 3)), float).reshape(-1, 3)
+    return {"t_history": h[:, 0] - scene.flow.settle_time, "u_history": h[:, 1], "z_com_history": h[:, 2] - z_base}
+
+
 def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dict[str, float]:
     """§2.1 flow checks of one time-averaged run: h, the bulk solids fraction (median Phi over the middle half of
     the depth, h/4 < z < 3h/4) and the base slip u(0) / u(0.95 h) (the issue's target: <= 0.05)."""
@@ -120,10 +147,12 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
         u = np.full_like(z, np.nan)
     u = np.where(z <= h, u, np.nan)
     q = flow_quality(z, avg.Phi, u, h)
+    hist = flow_history(sp["state"], sp["scene"], sp["base_top"])
     return xr.Dataset(
         {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", u), "h": h,
          "phi_s_samples": (("sample", "z"), per_sample), "z_com": ("sample", sp["z_com"]),
-         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "n_large": sp["n_large"]},
+         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "n_large": sp["n_large"]}
+        | {k: ("step", v) for k, v in hist.items()},
         coords={"z": z},
         attrs={"base_top": sp["base_top"], "c": c, "n_samples": len(profs), "steady_at": state.get("steady_at"),
                "wall_seconds": state["wall"], "n_atoms": state["n_atoms"], "t_c": sp["scene"].contact.t_c,
@@ -187,11 +216,12 @@ def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset
     phibar = np.array(sorted({float(pb) for ds in parts.values() for pb in ds.phibar.values}))
     nz = max(ds.sizes["z"] for ds in parts.values())
     n_samp = max(ds.sizes["sample"] for ds in parts.values())
+    n_step = max(ds.sizes["step"] for ds in parts.values())
     ics = list(INITIAL_CONDITIONS)  # always both, NaN for a start not run: merged series line up
 
     def stacked(var: str) -> np.ndarray:
         """(phibar, initial_condition, ...) array of ``var`` over the starts, NaN where a start is missing."""
-        tail = {"z": nz, "sample": n_samp}
+        tail = {"z": nz, "sample": n_samp, "step": n_step}
         dims = first[var].dims[1:]
         out = np.full((len(phibar), len(ics)) + tuple(tail[d] for d in dims), np.nan)
         for j, ic in enumerate(ics):
@@ -213,7 +243,7 @@ def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset
         data[var] = (("phibar",) + first[var].dims[1:], ic_mean(arr))
         if var in PER_START_VARS:
             data[f"{var}_ic"] = (("phibar", "initial_condition") + first[var].dims[1:], arr)
-    for var in PER_SAMPLE_VARS:
+    for var in (*PER_SAMPLE_VARS, *HISTORY_VARS):
         data[var] = (("phibar", "initial_condition") + first[var].dims[1:], stacked(var))
     cert = {}
     for k, pb in enumerate(phibar):
@@ -262,6 +292,14 @@ def _one_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Datase
         return out
 
     n_samp = max(p.sizes["sample"] for p in profs)
+    n_step = max(p.sizes.get("step", 0) for p in profs)
+
+    def stack_history(var: str) -> np.ndarray:
+        out = np.full((len(profs), n_step), np.nan)
+        for k, j in enumerate(order):
+            v = profs[j][var].values
+            out[k, : len(v)] = v
+        return out
 
     def stack_samples(var: str) -> np.ndarray:
         with_z = "z" in profs[0][var].dims
@@ -286,7 +324,8 @@ def _one_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Datase
          "z_com": (("phibar", "sample"), stack_samples("z_com")),
          "t_sample": (("phibar", "sample"), stack_samples("t_sample")),
          "bulk_Phi": ("phibar", per_run("bulk_Phi")), "slip": ("phibar", per_run("slip")),
-         "n_large": ("phibar", per_run("n_large"))},
+         "n_large": ("phibar", per_run("n_large"))}
+        | {var: (("phibar", "step"), stack_history(var)) for var in HISTORY_VARS},
         coords={"phibar": phibar, "z": z},
         attrs={
             "R": R, "theta": theta, "c": 0.8 * R if c is None else c, "base_offset": 1.5 * R,
