@@ -24,7 +24,8 @@ Z = np.arange(0, 100.01, 0.5)
 H = 100.0
 PROVENANCE = {"source": "regenerated", "scene": "synthetic", "lammps_version": "-", "deck_hash": "-", "seeds": "[]",
               "ranks": "[]", "threads": "[]", "note": "synthetic test data, NOT the paper's data"}
-TABLE2_PHIBARS = {(R, th): tuple(pb for r, pb, t in paper.TABLE2 if r == R and t == th) for R in (3, 6) for th in (23, 27)}
+TABLE2_PHIBARS = {(R, th): tuple(r.phibar for r in paper.TABLE2 if r.R == R and r.theta == th) for R in (3, 6)
+                  for th in (23, 27)}
 
 
 # --- synthetic data -------------------------------------------------------------------------------------------------

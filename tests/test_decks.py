@@ -52,7 +52,7 @@ def test_contact_law_of_every_pair_is_section_2_1(tier, R):
 
 def test_paper_tier_box_base_starts_and_depth_are_section_2_1():
     cat = catalogue.catalogue("paper")
-    for R, pb, th in paper.TABLE2:
+    for R, pb, th in ((run.R, run.phibar, run.theta) for run in paper.TABLE2):
         name = f"chute_R{R:g}_" + ("intruder" if pb is None else f"phi{pb:g}") + f"_th{th:g}"
         sc = cat[name]
         assert name + "_largetop" in cat  # §2.1: independence of the initial arrangement was checked both ways

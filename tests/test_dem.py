@@ -186,12 +186,16 @@ def test_run_dir_is_content_addressed():
 
 def test_claim_deviation_matches_run_or_whole_series(monkeypatch):
     from bidiseg.dem import catalogue
+    from bidiseg.runid import RunId
 
-    reg = {"mini": {("run claim", 6, 25, 0.4): "one run", ("series claim", 6, 25, None): "the series"}}
+    reg = {"mini": {("run claim", RunId(6, 25, 0.4)): "one run", ("series claim", RunId(6, 25)): "the series",
+                    ("box claim", RunId(6, Phi=0.63)): "one box"}}
     monkeypatch.setattr(catalogue, "CLAIM_DEVIATIONS", reg)
-    assert catalogue.claim_deviation("mini", "run claim", 6, 25, 0.4 + 1e-12) == "one run"
-    assert catalogue.claim_deviation("mini", "run claim", 6, 25, 0.5) is None
-    assert catalogue.claim_deviation("mini", "run claim", 6, 25) is None  # a run's deviation is not the series'
-    assert catalogue.claim_deviation("mini", "series claim", 6, 25) == "the series"
-    assert catalogue.claim_deviation("mini", "series claim", 6, 25, 0.4) is None
-    assert catalogue.claim_deviation("laptop", "series claim", 6, 25) is None
+    assert catalogue.claim_deviation("mini", "run claim", RunId(6, 25, 0.4 + 1e-12)) == "one run"
+    assert catalogue.claim_deviation("mini", "run claim", RunId(6, 25, 0.5)) is None
+    assert catalogue.claim_deviation("mini", "run claim", RunId(6, 25)) is None  # a run's deviation is not the series'
+    assert catalogue.claim_deviation("mini", "series claim", RunId(6, 25)) == "the series"
+    assert catalogue.claim_deviation("mini", "series claim", RunId(6, 25, 0.4)) is None
+    assert catalogue.claim_deviation("laptop", "series claim", RunId(6, 25)) is None
+    assert catalogue.claim_deviation("mini", "box claim", RunId(6, Phi=0.63)) == "one box"
+    assert catalogue.claim_deviation("mini", "box claim", RunId(6, 25, 0.63)) is None  # Phi is not a phibar

@@ -996,7 +996,7 @@ def _fig03(ctx):
                   absent, why, label="R")
 
 
-INTRUDER_R = tuple(sorted({R for R, pb, _ in paper.TABLE2 if pb is None}))
+INTRUDER_R = tuple(sorted({r.R for r in paper.TABLE2 if r.intruder}))
 
 
 def _intruder_height(snap) -> float:

@@ -86,9 +86,9 @@ FIGURES: dict[str, list[Need]] = {
     # figure 4: every 25-degree run's surface -- the two series, the R scan at 0.7 and the intruders (phibar = 1^-)
     "fig04": [_profiles(3, 25), _profiles(6, 25)]
     + [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R if R not in (3, 6)]
-    + [Need.of("snapshots", R=R, theta=th, phibar=pb) for R, pb, th in paper.TABLE2
-       if th == 25 and pb is not None and R not in (3, 6) and pb != 0.7]
-    + [Need.of("snapshots", R=R, theta=25, intruder=1) for R, pb, th in dict.fromkeys(paper.TABLE2) if pb is None],
+    + [Need.of("snapshots", R=r.R, theta=r.theta, phibar=r.phibar) for r in paper.TABLE2
+       if r.theta == 25 and not r.intruder and r.R not in (3, 6) and r.phibar != 0.7]
+    + [Need.of("snapshots", R=r.R, theta=25, intruder=1) for r in dict.fromkeys(paper.TABLE2) if r.intruder],
     "fig18": [Need.of("snapshots", R=R, theta=25, phibar=pb) for R in (3, 6) for pb in paper.PHIBARS],
 }
 

@@ -6,6 +6,8 @@ Nothing here is computed: these are the numbers to compare against.
 
 from __future__ import annotations
 
+from .runid import RunId
+
 #: Table 1: fitted parameters of the cubic (5.13) and quintic (5.14) flux functions.
 TABLE1: dict[tuple[int, str], dict[str, float]] = {
     (3, "cubic"): {"A": 0.132, "phi_n": 1.28},
@@ -37,8 +39,9 @@ PHIBARS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 #: §6: Table 1's parameters are fitted to the 25-degree profiles only; the 23 and 27 degree runs (figure 17) test them
 FIT_THETA = 25
 
-#: Appendix A, Table 2: (R, phibar, theta in degrees). phibar = None stands for 1^- (a single intruder).
-TABLE2: tuple[tuple[float, float | None, float], ...] = (
+#: Appendix A, Table 2: every inclined-plane run, as a :class:`~bidiseg.runid.RunId` (R, theta in degrees, phibar);
+#: phibar = None stands for 1^- (a single intruder).  In the order of the paper's table.
+TABLE2: tuple[RunId, ...] = tuple(RunId(R, theta, pb) for R, pb, theta in (
     ((2, 0.7, 25),)
     + tuple((R, pb, 25) for R in (3, 6) for pb in PHIBARS)
     + ((4, 0.8, 25), (4, 0.9, 25), (4, None, 25), (5, 0.8, 25), (7, 0.5, 25), (7, 0.6, 25))
@@ -48,7 +51,7 @@ TABLE2: tuple[tuple[float, float | None, float], ...] = (
     + tuple((3, pb, 27) for pb in (0.3, 0.6, 0.8))
     + tuple((6, pb, 23) for pb in (0.1, 0.2, 0.9))
     + tuple((6, pb, 27) for pb in (0.2, 0.5, 0.7))
-)
+))
 
 #: Figure 3: the size ratios shown at phibar = 0.7 and 25 degrees ("R = 2 to R = 7"; §2.2 describes R = 4, 5 and 7,
 #: which Table 2 does not list at 0.7)

@@ -172,7 +172,7 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
         raise ValueError(f"tier must be one of {sorted(TIERS)}, got {tier!r}")
     out: dict[str, S.Scene] = {}
     ics = ("small_on_top", "large_on_top") if TIERS[tier].get("both_ics") else ("small_on_top",)
-    for R, pb, th in paper.TABLE2:
+    for R, pb, th in ((run.R, run.phibar, run.theta) for run in paper.TABLE2):
         extra = {"spacetime": True} if (R, pb, th) == (6, 0.4, 25) else {}
         if pb == 0.7 and th == 25:
             extra["snapshots"] = True
@@ -181,7 +181,7 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
             out[sc.name] = sc
     # figure 3 shows R = 4, 5, 7 at phibar = 0.7 too, which Table 2 does not list: run them as well
     for R in paper.FIGURE3_R:
-        if (R, 0.7, 25) not in paper.TABLE2:
+        if paper.RunId(R, 25, 0.7) not in paper.TABLE2:
             for ic in ics:
                 sc = chute(R, 0.7, 25, tier, initial_condition=ic, snapshots=True)
                 out[sc.name] = sc
@@ -202,29 +202,29 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
 #: Runs whose regenerated result contradicts the paper at a given tier, with the measured reason.  Book pages
 #: assert that the runs violating a claim are exactly these (a new violation, or one that a longer run cures,
 #: fails the build), show them, and leave them out of quantitative comparisons.
-KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
+KNOWN_DEVIATIONS: dict[str, dict[paper.RunId, str]] = {
     "mini": {
-        (3, 25, 0.7): (
+        paper.RunId(3, 25, 0.7): (
             "not a steady state: no plateau by t_max = 800 (the detector never fired), and phi_s still rises from "
             "0.75 just above the base to 0.83 at mid-depth before falling to the large-particle surface -- large "
             "grains that started low have not all risen yet.  Its surface is large-particle, as the paper's."
         ),
-        (3, 25, 0.8): (
+        paper.RunId(3, 25, 0.8): (
             "not a steady state: no plateau by t_max = 800, the large grains' centre of mass still rising (12.9 d^s "
             "at t = 210, 19.6 at t = 810); phi_s goes 0.79 at the base, 0.88 at mid-depth, 0.70 at the surface, "
             "so the surface is only weakly large-enriched (0.09 below the base: 'neither' by bidiseg.phase)."
         ),
-        (3, 23, 0.7): (
+        paper.RunId(3, 23, 0.7): (
             "not a steady state, as at 25 degrees: no plateau by t_max = 800, the large grains' centre of mass still "
             "rising (11.1 d^s at t = 30, 17.2 at t = 430, 20.6 at t = 750); phi_s is 0.74-0.79 over the lower two "
             "thirds and falls only to 0.32 at the surface (the model: a pure large-particle surface)."
         ),
-        (3, 27, 0.8): (
+        paper.RunId(3, 27, 0.8): (
             "not a steady state, as at 25 degrees: no plateau by t_max = 800, the large grains' centre of mass still "
             "rising (9.4 d^s at t = 30, 15.6 at t = 350, 19.8 at t = 750); phi_s stays 0.78-0.86 from the base to the "
             "surface (0.79 there): the large grains have not reached the surface yet."
         ),
-        (3, 25, 0.9): (
+        paper.RunId(3, 25, 0.9): (
             "small-on-top instead of large-on-top: the large grains start at the base and the flux near phi = 1 is "
             "tiny (f3(0.9) = 0.0045 with Table 1), so after 800 time units they have not risen; the steady-state "
             "detector's COM tolerance (0.1 d^l per 100 time units) is coarser than the remaining drift. "
@@ -236,38 +236,39 @@ KNOWN_DEVIATIONS: dict[str, dict[tuple[float, float, float], str]] = {
 
 def deviations(tier: str, R: float, theta: float) -> dict[float, str]:
     """Known deviations of one series at one tier: phibar -> reason."""
-    return {pb: why for (r, th, pb), why in KNOWN_DEVIATIONS.get(tier, {}).items() if r == R and th == theta}
+    return {run.phibar: why for run, why in KNOWN_DEVIATIONS.get(tier, {}).items() if run.R == R and run.theta == theta}
 
 
 #: Claims of one page that a run contradicts at a tier, without making the run unusable elsewhere (unlike
-#: KNOWN_DEVIATIONS): (claim, R, theta, phibar) -> the measured reason.  A page asserts that its claim fails
+#: KNOWN_DEVIATIONS): (claim, run) -> the measured reason (a run without phibar, or a Lees–Edwards one without Phi:
+#: the claim is about the whole series).  A page asserts that its claim fails
 #: exactly when it is registered here, so a cure (a better tier) fails the build until the entry is removed.
-CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float | None], str]] = {
+CLAIM_DEVIATIONS: dict[str, dict[tuple[str, paper.RunId], str]] = {
     "mini": {
-        ("no layers before t = 120", 6, 25, 0.4): (
+        ("no layers before t = 120", paper.RunId(6, 25, 0.4)): (
             "layers form early at this tier: the c = 0.2 d^s profile averaged over 50 time units already has 3 layers "
             "by t = 50 and 4 at t = 130, and 0-4 thereafter (the paper: none at t = 120, the layered structure "
             "recovered by t = 600).  The mini box is 3 x 2 d^l, so a layer holds about six large grains, and the "
             "flow is a third of the paper's depth."
         ),
-        ("the flow near the base slows as layering develops", 6, 25, 0.4): (
+        ("the flow near the base slows as layering develops", paper.RunId(6, 25, 0.4)): (
             "the whole mini flow is still accelerating between t = 120 and its end (t = 800, no plateau detected): "
             "the speed 1.5-3 d^l above the base rises from 3.8 to 10.2 while the surface goes from 10.0 to 23.1, "
             "so the base's slowing cannot be separated from the flow's spin-up at this tier."
         ),
-        ("layered g(r) < 0.1 for r < 6.7 d^s", 6, 0.0, 0.63): (
+        ("layered g(r) < 0.1 for r < 6.7 d^s", paper.RunId(6, Phi=0.63)): (
             "the mini Lees-Edwards box (8 x 4 x 6 d^l) stops at strain 40 (the paper's layered state is at 132): "
             "its first peak has moved to 6.9 d^s = d^l + d^s and the contact value of g (d^l - 0.1 < r < d^l + 0.3) "
             "has fallen from 0.96 (strain 8-22) to 0.40 (26-40), but a few large pairs still touch (max g = 4.3 "
             "below 6.7 d^s): the large grains are still being separated."
         ),
-        ("no layering at Φ = 0.54", 6, 0.0, 0.54): (
+        ("no layering at Φ = 0.54", paper.RunId(6, Phi=0.54)): (
             "the mini Lees-Edwards box at Phi = 0.54 (8 x 4 x 6 d^l, strain 40) does layer, if less than at 0.63: the "
             "§3.1 count on its c = 0.2 d^s profile (averaged over 5 strain units) has a median of 2 (0-5) over the "
             "last 10 strain units, against 5 (2-5) at Phi = 0.63; its contact value of g falls less (0.64 against "
             "0.40).  The box is 6 d^l tall, so a few large-grain bands fill it; the paper's is 12 d^l."
         ),
-        ("large grains of a layer form chains along the flow", 6, 0.0, 0.63): (
+        ("large grains of a layer form chains along the flow", paper.RunId(6, Phi=0.63)): (
             "at strain 40 in the mini box the in-layer neighbour directions of the large grains are not yet aligned "
             "with x: 0.29-0.43 of the neighbour pairs lie within 30 degrees of the flow across the five layers "
             "(0.37 in the lowest; isotropic: 0.33).  The box holds 17-20 large grains per layer in 48 x 24 d^s; the "
@@ -277,11 +278,24 @@ CLAIM_DEVIATIONS: dict[str, dict[tuple[str, float, float, float | None], str]] =
 }
 
 
-def claim_deviation(tier: str, claim: str, R: float, theta: float, phibar: float | None = None) -> str | None:
-    """The registered reason why a run (or, with ``phibar=None``, a whole (R, theta) series) contradicts one
-    page's claim at a tier, or None."""
-    for (c, r, th, pb), why in CLAIM_DEVIATIONS.get(tier, {}).items():
-        same = (pb is None and phibar is None) or (pb is not None and phibar is not None and abs(pb - phibar) < 1e-9)
-        if c == claim and r == R and th == theta and same:
+def claim_deviation(tier: str, claim: str, run: paper.RunId) -> str | None:
+    """The registered reason why a run contradicts one page's claim at a tier, or None.
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    claim : str
+        The page's claim, as registered in :data:`CLAIM_DEVIATIONS`.
+    run : RunId
+        The run; without phibar (a chute) or Phi (a Lees–Edwards box), the whole series.
+
+    Returns
+    -------
+    str or None
+        The measured reason, or None when the claim is not registered as failing on this run.
+    """
+    for (c, registered), why in CLAIM_DEVIATIONS.get(tier, {}).items():
+        if c == claim and registered.matches(run):
             return why
     return None
