@@ -2,6 +2,8 @@
 what is (not) rebuilt, and that a corrupted product is detected."""
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,19 +148,107 @@ def test_regeneration_enters_through_the_pipeline(tmp_path):
     assert rec2.ran == [] and rec2.analysed == []
 
 
+BOOK = Path(__file__).resolve().parents[1] / "book"
+#: a page asking the graph for a page's needs: the name asked for (a literal) or anything else (a variable)
+ASKS = re.compile(r"graph\.(?:require|available|plan)\(\s*\[?\s*(?:\"(\w+)\"|(\w+))|graph\.FIGURES\[\s*(?:\"(\w+)\"|(\w+))")
+#: reads that bypass the page's own needs: one product by its selectors, or the data layer directly
+BYPASS = re.compile(r"\b(?:require_one|load_product|read_fits|data\.load|xr\.open_dataset|xarray\.open_dataset)\(")
+#: a file opened by path (the archive's files are products: a page reads them through the graph)
+FILE_READ = re.compile(r"\bopen\(|\.read_text\(|\.read_bytes\(|\bjson\.load\(|\.glob\(|\bnp\.load\(|"
+                       r"\bpd\.read_\w+\(")
+#: what names the archive on a line that reads a file
+ARCHIVE = re.compile(r"[\"']data[\"'/]|data/|archive_root|expected_path|fits_path|registry")
+
+
+def code_cells(text: str) -> list[str]:
+    """The code of a MyST page's ``{code-cell}`` blocks."""
+    return re.findall(r"^```\{code-cell\}[^\n]*\n(.*?)^```", text, flags=re.S | re.M)
+
+
+def page_reads(name: str, text: str) -> list[str]:
+    """What a page reads other than its own needs: another page's (``require("figMM")``), a product by its
+    selectors, or a file of the archive by path."""
+    bad = []
+    for code in code_cells(text):
+        for m in ASKS.finditer(code):
+            asked = m[1] or m[3]
+            if asked is None:
+                bad.append(f"{name} asks for the needs of {m[2] or m[4]!r}, not a literal page name")
+            elif asked != name:
+                bad.append(f"{name} reads {asked}'s needs")
+        bad += [f"{name} reads a product past its needs: {m[0]}" for m in BYPASS.finditer(code)]
+        for line in code.splitlines():
+            if FILE_READ.search(line) and ARCHIVE.search(line):
+                bad.append(f"{name} opens an archive file by path: {line.strip()}")
+    return bad
+
+
+@pytest.mark.parametrize("text,why", [
+    ('```{code-cell} ipython3\nx = graph.require("fig02", TIER)\n```\n', "fig02's needs"),
+    ('```{code-cell} ipython3\nx = graph.available(fig, TIER)\n```\n', "not a literal"),
+    ('```{code-cell} ipython3\nfor n in graph.FIGURES["fig15"]:\n    pass\n```\n', "fig15's needs"),
+    ('```{code-cell} ipython3\nx = graph.require_one(need, TIER)\n```\n', "past its needs"),
+    ('```{code-cell} ipython3\nx = data.load("profiles", R=3)\n```\n', "past its needs"),
+    ('```{code-cell} ipython3\nf = json.loads(Path("..", "data", TIER, "fits.json").read_text())\n```\n', "by path"),
+    ('```{code-cell} ipython3\nfor f in sorted(Path("..", "data").glob("*/fits.json")):\n    pass\n```\n', "by path"),
+    ('```{code-cell} ipython3\nd = json.loads(claims.expected_path(t).read_text())\n```\n', "by path"),
+])
+def test_the_page_read_check_catches_cross_page_and_path_reads(text, why):
+    bad = page_reads("fig04", text)
+    assert bad and why in bad[0], bad
+    assert page_reads("fig04", '```{code-cell} ipython3\nx = graph.require("fig04", TIER)\n```\n') == []
+    assert page_reads("fig04", 'Prose may say `data/<tier>/fits.json` and graph.require("fig02").\n') == []
+
+
 def test_pages_read_only_their_own_needs():
     """A page asks the graph for its own name only (issue 15: fig05 and fig12 read fig15's, fig04 and fig19
-    fig02's), so `bidiseg build figNN` builds what page NN reads.  (The fits are still read from fits.json by path
-    on fig04 and table1: not yet a named product.)"""
-    import re
-    from pathlib import Path
-
-    book = Path(__file__).resolve().parents[1] / "book"
-    pat = re.compile(r"graph\.(require|available|plan)\(\s*\[?\"(\w+)\"|graph\.FIGURES\[\"(\w+)\"\]")
-    bad = []
-    for page in sorted(book.glob("fig*.md")):
-        for m in pat.finditer(page.read_text()):
-            asked = m[2] or m[3]
-            if asked != page.stem:
-                bad.append(f"{page.name} reads {asked}'s needs")
+    fig02's, fig04 and table1 opened fits.json by path), so `bidiseg build <page>` builds what the page reads."""
+    pages = sorted(BOOK.glob("*.md"))
+    assert len(pages) > 20
+    bad = [b for page in pages for b in page_reads(page.stem, page.read_text())]
     assert not bad, bad
+    asking = {page.stem for page in pages if any(ASKS.search(c) for c in code_cells(page.read_text()))}
+    assert asking <= set(graph.FIGURES), asking - set(graph.FIGURES)  # each declares its needs under its own name
+
+
+def test_the_fits_are_a_product_of_their_series(tmp_path):
+    """The fits (stored in <tier>/fits.json) are the pages' need ``fits(R, theta=25)``: planned after the series
+    they are fitted to, present only while fitted to the file the registry holds, read through require."""
+    (tmp_path / "registry.txt").write_text("")
+    items = graph.plan(["table1"], "smoke", root=tmp_path, runs=tmp_path / "runs")
+    assert [it.need.label() for it in items] == ["profiles(R=3, theta=25)", "fits(R=3, theta=25)",
+                                                 "profiles(R=6, theta=25)", "fits(R=6, theta=25)"]
+    assert not any(it.present for it in items)
+    assert {sc.name for sc in items[1].scenes_missing} == {sc.name for sc in items[0].scenes_missing}
+    with pytest.raises(LookupError, match="bidiseg build table1"):
+        graph.require("table1", "smoke", root=tmp_path)
+    for R in (3, 6):
+        data.save(fake_dataset(R, 25), "profiles", f"smoke/profiles_R{R}_theta25.nc",
+                  {"R": R, "theta": 25, "tier": "smoke"}, tmp_path)
+    hashes = data.Registry(tmp_path).hashes()
+    stored = {f"smoke/profiles_R{R}_theta25.nc": {
+        "sha256": hashes[f"smoke/profiles_R{R}_theta25.nc"], "selectors": {"R": R, "theta": 25, "tier": "smoke"},
+        "excluded_phibar": [], "fits": {"cubic": {"params": {"A": 0.1 * R, "phi_n": 0.5}}}} for R in (3, 6)}
+    graph.fits_path("smoke", tmp_path).write_text(json.dumps(stored))
+    got = graph.require("table1", "smoke", root=tmp_path)
+    assert list(got) == ["fits(R=3, theta=25)", "fits(R=6, theta=25)"]
+    assert got["fits(R=6, theta=25)"]["fits"]["cubic"]["params"]["A"] == pytest.approx(0.6)
+    assert got["fits(R=3, theta=25)"]["file"] == "smoke/profiles_R3_theta25.nc"
+    present = {it.need.label(): it.present for it in graph.plan(["table1"], "smoke", root=tmp_path, runs=tmp_path)}
+    assert present["fits(R=3, theta=25)"] and present["fits(R=6, theta=25)"]
+    stored["smoke/profiles_R6_theta25.nc"]["sha256"] = "sha256:" + "0" * 64  # fitted to another version of R = 6
+    graph.fits_path("smoke", tmp_path).write_text(json.dumps(stored))
+    with pytest.raises(LookupError, match="another version"):
+        graph.read_fits(graph.Need.of("fits", R=6, theta=25), "smoke", tmp_path)
+    found, absent = graph.available("table1", "smoke", root=tmp_path)
+    assert [n.label() for n, _ in found] == ["fits(R=3, theta=25)"] and [n.label() for n in absent] == [
+        "fits(R=6, theta=25)"]
+
+
+def test_simulated_time_is_expected_time_stopped_at_the_steady_state():
+    from bidiseg.dem import catalogue
+    from bidiseg.dem.run import expected_time
+
+    sc = catalogue.chute(3, 0.5, 25, "mini")
+    assert graph.simulated_time(sc) == expected_time(sc)
+    assert graph.simulated_time(sc, 300.0) == pytest.approx(expected_time(sc) - (sc.steady.t_max - 300.0))

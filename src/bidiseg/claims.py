@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paper, steadiness
+from . import paper, rdf, steadiness
 
 STATUSES = ("reproduced", "not_reproduced", "inconclusive")
 K_SIGMA = steadiness.K_SIGMA
@@ -109,18 +109,19 @@ class MissingDataError(LookupError):
 
 
 class Context:
-    """One tier's data, loaded once through the build graph's selectors."""
+    """One tier's data, loaded once through the build graph's reader (:func:`bidiseg.graph.load_product`)."""
 
     def __init__(self, tier: str, root: Path | None = None):
         self.tier, self.root, self._cache = tier, root, {}
 
     def load(self, dataset: str, **sel):
-        from . import data
+        """A product by its dataset name and selectors, as a page's need (``MissingDataError`` when absent)."""
+        from . import graph
 
         key = (dataset, tuple(sorted(sel.items())))
         if key not in self._cache:
             try:
-                self._cache[key] = data.load(dataset, source="shipped", root=self.root, tier=self.tier, **sel)
+                self._cache[key] = graph.load_product(graph.Need.of(dataset, **sel), self.tier, self.root)
             except LookupError as err:
                 self._cache[key] = MissingDataError(str(err))
         got = self._cache[key]
@@ -129,7 +130,12 @@ class Context:
         return got
 
     def profiles(self, R: float, theta: float = 25):
+        """The steady profile series at (R, theta)."""
         return self.load("profiles", R=R, theta=theta)
+
+    def fits(self, R: float):
+        """The fits stored with the 25-degree series at R (the ``fits`` product, :func:`bidiseg.graph.read_fits`)."""
+        return self.load("fits", R=R, theta=paper.FIT_THETA)
 
 
 def run_gate(ds, phibar: float) -> tuple[bool, str]:
@@ -480,7 +486,7 @@ def _fit(ctx, R: int, kind: str):
         ds = ctx.profiles(R, paper.FIT_THETA)
         steady, why = steady_runs(ds)
         res = None
-        if not steady:  # ungated, for information only: the series' stored fit (data/<tier>/fits.json)
+        if not steady:  # ungated, for information only: the series' stored fit (the fits product)
             res = _stored_fit(ctx, R, kind)
         elif len(steady) >= len(fitting.PARAM_NAMES[kind]):
             try:
@@ -500,19 +506,14 @@ class _StoredFit:
 
 def _stored_fit(ctx, R: int, kind: str):
     """The fit stored with a series by ``bidiseg archive`` (all its runs but the registered deviations), or None."""
-    from . import data
-
-    path = Path(ctx.root or data.archive_root()) / ctx.tier / "fits.json"
-    if not path.exists():
+    try:
+        f = ctx.fits(R)["fits"].get(kind, {})
+    except MissingDataError:
         return None
-    for entry in json.loads(path.read_text()).values():
-        sel = entry["selectors"]
-        if sel.get("R") == R and sel.get("theta") == paper.FIT_THETA:
-            f = entry["fits"].get(kind, {})
-            if "failed" in f:
-                return RuntimeError(f["failed"])
-            if "params" in f:
-                return _StoredFit(f["params"], f["stderr"], f["n_profiles"])
+    if "failed" in f:
+        return RuntimeError(f["failed"])
+    if "params" in f:
+        return _StoredFit(f["params"], f["stderr"], f["n_profiles"])
     return None
 
 
@@ -747,15 +748,7 @@ def _rdf_states(ctx, Phi: float):
 
 def _contact(r: np.ndarray, g: np.ndarray, d_l: float) -> float:
     """g(r) at contact: its mean over |r - d^l| < CONTACT (the peak at r = d^l of figures 9, 10)."""
-    from . import rdf
-
     return rdf.contact_value(r, g, d_l=d_l, below=CONTACT, above=CONTACT)
-
-
-def _smooth(r: np.ndarray, g: np.ndarray, width: float, mode: str = "same") -> np.ndarray:
-    """Running mean of g(r) over ``width`` (in d^s); ``mode="valid"``: only the windows inside the given r."""
-    n = max(1, int(round(width / float(np.median(np.diff(r))))))
-    return np.convolve(g, np.ones(n) / n, mode=mode)
 
 
 @claim("fig09.contact_peak_vanishes", "fig09", "once layering has occurred, the peak at r = d^l vanishes, and "
@@ -786,22 +779,14 @@ def _fig09_contact(ctx):
 def _fig09_gap(ctx):
     g, r, R = _rdf_states(ctx, 0.63)
     inside = r < R + 0.7
-    vals = [float(_smooth(r[inside], g.g.isel(state=k).values[inside], 0.1, mode="valid").max()) for k in (0, -1)]
+    vals = [float(rdf.running_mean(r[inside], g.g.isel(state=k).values[inside], 0.1, mode="valid").max())
+            for k in (0, -1)]
     meas = {"early_max": round(vals[0], 3), "late_max": round(vals[1], 3)}
     if vals[1] < G_SMALL and vals[0] >= G_SMALL:
         return Outcome("reproduced", meas, "late < 0.1 <= early", "")
     if vals[1] < G_SMALL:
         return Outcome("inconclusive", meas, "late < 0.1 <= early", "the early state passes too: no discrimination")
     return Outcome("not_reproduced", meas, "late < 0.1 <= early", "large pairs still come closer in the late state")
-
-
-def _nearest_peak(r: np.ndarray, g: np.ndarray, d_l: float) -> tuple[float, float]:
-    """Position of the highest point of g (0.2 d^s running mean) in d^l - 0.2 < r < 2 d^l, and its height over the
-    uncorrelated level (mean g over 1.5 d^l < r < 2 d^l, 1 for independent positions)."""
-    smooth = _smooth(r, g, 0.2)
-    w, far = (r > d_l - 0.2) & (r < 2 * d_l), (r > 1.5 * d_l) & (r < 2 * d_l)
-    i = int(np.argmax(smooth[w]))
-    return float(r[w][i]), float(smooth[w][i] / g[far].mean())
 
 
 @claim("fig09.first_peak_at_dl_plus_ds", "fig09", "they are kept apart by thin regions of small particles, evidenced "
@@ -812,7 +797,7 @@ def _nearest_peak(r: np.ndarray, g: np.ndarray, d_l: float) -> tuple[float, floa
        "no preferred separation (flat g); pairs in contact (the peak at r = d^l)", ("rdf(Phi=0.63, R=6)",))
 def _fig09_peak(ctx):
     g, r, R = _rdf_states(ctx, 0.63)
-    (early, _), (late, height) = (_nearest_peak(r, g.g.isel(state=k).values, R) for k in (0, -1))
+    (early, _), (late, height) = (rdf.first_peak(r, g.g.isel(state=k).values, R) for k in (0, -1))
     meas = {"late_peak": round(late, 2), "late_height": round(height, 2), "early_peak": round(early, 2)}
     ok = abs(late - (R + 1)) < 0.5 and height >= 2
     return Outcome("reproduced" if ok else "not_reproduced", meas, "late peak at 7 +- 0.5, height >= 2", "")
@@ -1088,20 +1073,37 @@ def _fig18_r6(ctx):
 # --- the extracted flux (figure 16) ----------------------------------------------------------------------------
 
 
-def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
-    """(phi^s, f) points of the flux (6.1)-(6.2) extracted from the steady runs, spaced as §6 (3 d^s at R = 3,
-    5 d^s at R = 6); every run, ungated, when none is steady."""
+def flux_points(ds, phibar: float) -> np.ndarray:
+    """(phi^s, f) points of the flux (6.1)-(6.2) read off one steady run (figure 16's crosses): f = -D0 (h - z)
+    dphi^s/dz by the centred difference of step d^s, at points spaced as §6 (3 d^s at R = 3, 5 d^s at R = 6).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series (attribute ``R``).
+    phibar : float
+        The run.
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        phi^s and f at each point.
+    """
     from . import fitting
 
+    p = ds.phi_s.sel(phibar=phibar).values
+    f = fitting.extract_flux(ds.z.values, p, float(ds.h.sel(phibar=phibar)), D0=paper.D0, dz=1.0)
+    keep = np.isfinite(f) & np.isfinite(p)
+    sel = fitting.thin(ds.z.values[keep], paper.FIT_SPACING[int(ds.attrs["R"])])
+    return np.column_stack([p[keep][sel], f[keep][sel]])
+
+
+def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
+    """(phi^s, f) points of the flux (6.1)-(6.2) extracted from the steady runs (:func:`flux_points`); every run,
+    ungated, when none is steady."""
     ds = ctx.profiles(R, 25)
     steady, why = steady_runs(ds)
-    pts = []
-    for pb in steady or [float(p) for p in ds.phibar.values]:  # no steady run: all runs, ungated
-        p = ds.phi_s.sel(phibar=pb).values
-        f = fitting.extract_flux(ds.z.values, p, float(ds.h.sel(phibar=pb)), D0=paper.D0, dz=1.0)
-        keep = np.isfinite(f) & np.isfinite(p)
-        sel = fitting.thin(ds.z.values[keep], paper.FIT_SPACING[R])
-        pts.append(np.column_stack([p[keep][sel], f[keep][sel]]))
+    pts = [flux_points(ds, pb) for pb in steady or [float(p) for p in ds.phibar.values]]  # none steady: all, ungated
     return (np.vstack(pts) if pts else np.zeros((0, 2))), why
 
 
@@ -1189,3 +1191,78 @@ def diff_expected(verdicts: list[Verdict], expected: dict[str, str]) -> list[str
     lines = [f"{k}: expected {expected.get(k)}, got {now.get(k)}" for k in sorted(set(now) | set(expected))
              if now.get(k) != expected.get(k)]
     return lines
+
+
+def committed_tiers(tiers: tuple[str, ...] = ("mini", "midi", "smoke", "deep"), root: Path | None = None) -> list[str]:
+    """The tiers, of ``tiers``, with a committed file of expected verdicts (:func:`expected_path`).
+
+    Parameters
+    ----------
+    tiers : tuple of str
+        The tiers to look for, in the order wanted.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    list of str
+        Those with expectations.
+    """
+    return [t for t in tiers if expected_path(t, root=root).exists()]
+
+
+def diff_committed(verdicts: list[Verdict], tier: str, root: Path | None = None) -> list[str]:
+    """:func:`diff_expected` against the committed expectations of a tier (the build fails when non-empty).
+
+    Parameters
+    ----------
+    verdicts : list of Verdict
+        The ledger at ``tier`` (:func:`evaluate`).
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    list of str
+        One line per claim whose status differs from ``data/<tier>/verdicts_regenerated.json``.
+    """
+    return diff_expected(verdicts, json.loads(expected_path(tier, root=root).read_text()))
+
+
+def check_page_claim(tier: str, claim: str, run, holds: bool, measured=None) -> str:
+    """A page's check of one of its claims against the registry of claim deviations: the claim must fail exactly
+    when :func:`bidiseg.dem.catalogue.claim_deviation` registers it for this run (so a better tier that cures it
+    fails the build until the entry is removed).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    claim : str
+        The claim, as registered.
+    run : RunId
+        The run (or series) it is about.
+    holds : bool
+        Whether the page's measurement satisfies the claim.
+    measured : object, optional
+        What was measured, for the error message.
+
+    Returns
+    -------
+    str
+        ``"paper: <claim>: holds"`` or ``"...: does not hold at tier <tier>: <registered reason>"``, to print.
+
+    Raises
+    ------
+    AssertionError
+        When the claim fails unregistered, or holds though registered.
+    """
+    from .dem.catalogue import claim_deviation
+
+    why = claim_deviation(tier, claim, run)
+    if bool(holds) != (why is None):
+        raise AssertionError(f"{claim!r} on {run} at tier {tier}: holds={bool(holds)}, registered deviation={why!r}, "
+                             f"measured {measured!r}")
+    return f"paper: {claim}: " + ("holds" if holds else f"does not hold at tier {tier}: {why}")

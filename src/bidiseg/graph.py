@@ -62,6 +62,11 @@ def _profiles(R: float, theta: float) -> Need:
     return Need.of("profiles", R=R, theta=theta)
 
 
+def _fits(R: float) -> Need:
+    """The cubic and quintic fits to the 25-degree series at R (:func:`store_fits`; §6 fits at 25 degrees only)."""
+    return Need.of("fits", R=R, theta=paper.FIT_THETA)
+
+
 FIGURES: dict[str, list[Need]] = {
     "fig02": [_profiles(3, 25), _profiles(6, 25)],
     "fig14": [_profiles(3, 25)],
@@ -88,16 +93,43 @@ FIGURES: dict[str, list[Need]] = {
     + [Need.of("snapshots", R=R, theta=25, phibar=0.7) for R in paper.FIGURE3_R if R not in (3, 6)]
     + [Need.of("snapshots", R=r.R, theta=r.theta, phibar=r.phibar) for r in paper.TABLE2
        if r.theta == 25 and not r.intruder and r.R not in (3, 6) and r.phibar != 0.7]
-    + [Need.of("snapshots", R=r.R, theta=25, intruder=1) for r in dict.fromkeys(paper.TABLE2) if r.intruder],
+    + [Need.of("snapshots", R=r.R, theta=25, intruder=1) for r in dict.fromkeys(paper.TABLE2) if r.intruder]
+    + [_fits(3), _fits(6)],
     "fig18": [Need.of("snapshots", R=R, theta=25, phibar=pb) for R in (3, 6) for pb in paper.PHIBARS],
+    # the pages that are not figures: Table 1 shows the fits stored with the archive, the DEM-accuracy page one run
+    # of each series at every tier it was regenerated at; the ledger (intro) reads through bidiseg.claims
+    "table1": [_fits(3), _fits(6)],
+    "dem_accuracy": [_profiles(3, 25), _profiles(6, 25)],
 }
 
 #: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
 SERIES = ("profiles", "cgscan")
+#: products made from other products, not from runs: dataset -> the needs it is made from (:func:`inputs`)
+DERIVED: dict[str, Callable[[Need], list[Need]]] = {
+    "fits": lambda need: [_profiles(need.sel["R"], need.sel["theta"])],
+}
+
+
+def inputs(need: Need) -> list[Need]:
+    """The products a derived product is made from (empty for a product made from runs).
+
+    Parameters
+    ----------
+    need : Need
+        Any need.
+
+    Returns
+    -------
+    list of Need
+        For ``fits(R, theta)``: the ``profiles(R, theta)`` series it is fitted to.
+    """
+    return DERIVED[need.dataset](need) if need.dataset in DERIVED else []
 
 
 def scenes_for(need: Need, tier: str) -> list[Scene]:
     """The catalogue scenes whose runs make this dataset."""
+    if need.dataset in DERIVED:  # made from the runs of its inputs
+        return list(dict.fromkeys(sc for n in inputs(need) for sc in scenes_for(n, tier)))
     cat = catalogue.catalogue(tier)
     s = need.sel
     if need.dataset in SERIES:
@@ -125,8 +157,9 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: text of the code changes), so exactly the products it makes are rebuilt.  Version 1 is the code of
 #: 2026-12-13 (the archive was re-keyed once from source-text hashes to these numbers).
 #: profiles 2: each sample's phi_s(z), the large grains' centre of mass and the flow quality (bulk Phi, slip, n_large).
+#: fits 1: store_fits of 2026-12-16 (stored in <tier>/fits.json, checked against its series' hash, not registered).
 PRODUCER_VERSIONS: dict[str, int] = {"profiles": 2, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
-                                     "field2d": 1}
+                                     "field2d": 1, "fits": 1}
 
 
 def product_key(need: Need, tier: str) -> str:
@@ -135,6 +168,57 @@ def product_key(need: Need, tier: str) -> str:
                        "scenes": sorted(sc.key() for sc in scenes_for(need, tier)),
                        "version": PRODUCER_VERSIONS[need.dataset]}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
+    """Time a run simulated: :func:`bidiseg.dem.run.expected_time` with its steady state detected at ``steady_at``
+    (its t_max when None: the detector never fired).
+
+    Parameters
+    ----------
+    scene : Scene
+        The run's scene.
+    steady_at : float, optional
+        When its steady state was detected (the dataset's ``steady_detected_at``).
+
+    Returns
+    -------
+    float
+        Simulated time in (d^s/g)^1/2 (settle, flow until detection, sampling).
+    """
+    from dataclasses import replace
+
+    from .dem.run import expected_time
+
+    return expected_time(replace(scene, steady=replace(scene.steady, t_max=steady_at or scene.steady.t_max)))
+
+
+def inventory(tier: str, root: Path | None = None) -> list[dict]:
+    """What the archive holds for each page with data (the first page's table).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    list of dict
+        Per page, in name order: ``page``, ``found`` and ``absent`` (lists of need labels), ``lacking`` (a series
+        present without some runs: label -> the phibar it lacks).
+    """
+    rows = []
+    for fig, needs in sorted(FIGURES.items()):
+        if not needs:
+            continue
+        found, absent = available(fig, tier, root)
+        lacking = {n.label(): json.loads(p.attrs["missing_phibar"]) for n, p in found
+                   if hasattr(p, "attrs") and json.loads(p.attrs.get("missing_phibar", "[]"))}
+        rows.append({"page": fig, "found": [n.label() for n, _ in found], "absent": [n.label() for n in absent],
+                     "lacking": lacking})
+    return rows
 
 
 def estimate_seconds(scene: Scene) -> float:
@@ -173,7 +257,8 @@ def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path
     unknown = [f for f in figs if f not in FIGURES]
     if unknown:
         raise KeyError(f"unknown figure(s) {unknown}; known: {', '.join(sorted(FIGURES))}")
-    return plan_needs(list(dict.fromkeys(n for f in figs for n in FIGURES[f])), tier, root, runs)
+    return plan_needs(list(dict.fromkeys(m for f in figs for n in FIGURES[f] for m in (*inputs(n), n))), tier, root,
+                      runs)
 
 
 def plan_needs(needs: list[Need], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
@@ -184,7 +269,7 @@ def plan_needs(needs: list[Need], tier: str, root: Path | None = None, runs: Pat
     items = []
     for need in needs:
         key = product_key(need, tier)
-        present = _registered(key, root)
+        present = _fits_current(need, tier, root) if need.dataset == "fits" else _registered(key, root)
         missing = [] if present else [sc for sc in scenes_for(need, tier)
                                       if (state(sc, runs) or {}).get("stage") != "done"]
         each = {sc.name: estimate_seconds(sc) for sc in missing}
@@ -227,6 +312,8 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
         ds = products.rdf_dataset(run_dirs[0])
     elif need.dataset == "field2d":
         ds = products.field2d(run_dirs[0], c=0.2 if c is None else c)
+    elif need.dataset == "fits":  # from the archived series (built before it: plan lists inputs first)
+        return store_fits(tier, root)
     else:
         raise KeyError(f"no analysis for {need.dataset}")
     rel = f"{tier}/{need.dataset}_{tag}.nc"
@@ -291,6 +378,8 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     replaced: dict[tuple[float, float], set[float]] = {}  # (R, theta) -> phibar taken from new runs (profiles decide)
     for need in sorted(needs, key=lambda n: (SERIES.index(n.dataset) if n.dataset in SERIES else -1, n.dataset,
                                               n.selectors)):
+        if need.dataset in DERIVED:  # the fits: stored below, from the series
+            continue
         try:
             scenes = scenes_for(need, tier)
         except KeyError:
@@ -345,9 +434,24 @@ def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: d
 
 
 def fitting_subset(ds, excluded: list[float]):
-    """The series without the runs listed as known deviations (catalogue.KNOWN_DEVIATIONS)."""
-    keep = [pb for pb in ds.phibar.values if not any(abs(pb - x) < 1e-9 for x in excluded)]
-    return ds.sel(phibar=keep)
+    """The series without the runs listed as known deviations (catalogue.KNOWN_DEVIATIONS).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series.
+    excluded : list of float
+        The phibar left out.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` without those runs.
+    """
+    from .runid import listed
+
+    known = dict.fromkeys(excluded, "excluded")
+    return ds.sel(phibar=[pb for pb in ds.phibar.values if listed(pb, known) is None])
 
 
 def store_fits(tier: str, root: Path) -> Path:
@@ -379,26 +483,127 @@ def store_fits(tier: str, root: Path) -> Path:
                           "n_profiles": n_prof, "success": f.success}
         out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits,
                           "excluded_phibar": excluded}
-    path = root / tier / "fits.json"
+    path = fits_path(tier, root)
     tmp = path.with_name(".fits.json.tmp")
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     tmp.replace(path)
     return path
 
 
+def fits_path(tier: str, root: Path | None = None) -> Path:
+    """Where :func:`store_fits` keeps a tier's fits: ``<archive>/<tier>/fits.json`` (its storage format)."""
+    return Path(root or data.archive_root()) / tier / "fits.json"
+
+
+def _fits_entry(need: Need, tier: str, root: Path | None) -> dict | None:
+    """The stored fits of ``need``'s series with the name of its file, or None when absent."""
+    path = fits_path(tier, root)
+    if not path.exists():
+        return None
+    for file, entry in json.loads(path.read_text()).items():
+        sel = entry["selectors"]
+        if sel.get("R") == need.sel["R"] and sel.get("theta") == need.sel["theta"]:
+            return dict(entry, file=file)
+    return None
+
+
+def _fits_current(need: Need, tier: str, root: Path | None) -> bool:
+    """Present: the fits are stored, and fitted to the series file the registry holds now."""
+    entry = _fits_entry(need, tier, root)
+    reg = data.Registry(Path(root or data.archive_root()))
+    return entry is not None and reg.hashes().get(entry["file"]) == entry["sha256"]
+
+
+def read_fits(need: Need, tier: str, root: Path | None = None) -> dict:
+    """The ``fits`` product: the cubic (5.13) and quintic (5.14) fits stored with one 25-degree series.
+
+    Parameters
+    ----------
+    need : Need
+        ``Need.of("fits", R=R, theta=25)``.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive (default :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    dict
+        ``file`` (the series fitted), ``sha256`` (its hash when fitted), ``selectors``, ``excluded_phibar``
+        (the registered deviations left out) and ``fits``: per flux kind either ``params``, ``stderr``, ``rms``,
+        ``n_points``, ``n_profiles``, ``success``, or ``failed`` (why) and ``n_profiles``.
+
+    Raises
+    ------
+    LookupError
+        When no fit of that series is stored, or it was fitted to another version of the series file.
+    """
+    entry = _fits_entry(need, tier, root)
+    if entry is None:
+        raise LookupError(f"no {need.label()} in {fits_path(tier, root)}")
+    if not _fits_current(need, tier, root):
+        raise LookupError(f"{need.label()} at tier {tier!r} was fitted to another version of {entry['file']}")
+    return entry
+
+
+def load_product(need: Need, tier: str, root: Path | None = None):
+    """One product from the archive, by its need: a dataset (:func:`bidiseg.data.load`) or the fits
+    (:func:`read_fits`).
+
+    Parameters
+    ----------
+    need : Need
+        The product.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive (default :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    xarray.Dataset or dict
+        The dataset; a dict for ``fits``.
+
+    Raises
+    ------
+    LookupError
+        When the product is not in the archive.
+    """
+    if need.dataset == "fits":
+        return read_fits(need, tier, root)
+    return data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+
+
 def require_one(need: Need, tier: str, root: Path | None = None):
-    """One dataset of a page, read through the graph (LookupError, naming the build line, when absent)."""
+    """One product of a page, read through the graph (LookupError, naming the build line, when absent)."""
     fig = next((f for f, needs in FIGURES.items() if need in needs), None)
     try:
-        return data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+        return load_product(need, tier, root)
     except LookupError as err:
         raise LookupError(f"{need.label()} at tier {tier!r} is not in the archive: run "
                           f"`bidiseg build {fig} --tier {tier}`") from err
 
 
 def available(fig: str, tier: str, root: Path | None = None) -> tuple[list[tuple[Need, object]], list[Need]]:
-    """The datasets of a page that are in the archive, with their needs, and the needs that are not: for a page
-    that shows what has been regenerated and names what has not (``bidiseg plan FIG`` costs the rest)."""
+    """The products of a page that are in the archive, with their needs, and the needs that are not: for a page
+    that shows what has been regenerated and names what has not (``bidiseg plan FIG`` costs the rest).
+
+    Parameters
+    ----------
+    fig : str
+        The page (a key of :data:`FIGURES`).
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    found : list of (Need, object)
+        Each present need with its product (:func:`load_product`), in the page's order.
+    absent : list of Need
+        The needs not in the archive.
+    """
     found, absent = [], []
     for need in FIGURES[fig]:
         try:
@@ -409,19 +614,30 @@ def available(fig: str, tier: str, root: Path | None = None) -> tuple[list[tuple
 
 
 def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
-    """The datasets a book page needs, read through the graph.  A need with nothing in the archive fails fast,
+    """The products a book page needs, read through the graph.  A need with nothing in the archive fails fast,
     naming the product and the ``bidiseg build`` line that makes it (a partial series is returned, and says
-    what it lacks in its ``missing_phibar`` attribute)."""
+    what it lacks in its ``missing_phibar`` attribute).  Parameters as :func:`available`.
+
+    Returns
+    -------
+    dict
+        Need label (e.g. ``"profiles(R=3, theta=25)"``, ``"fits(R=3, theta=25)"``) -> product, in the page's order.
+
+    Raises
+    ------
+    LookupError
+        When a need is absent (unless ``BIDISEG_REGENERATE`` is set: then it is built first).
+    """
     import os
 
     out = {}
     for need in FIGURES[fig]:
         try:
-            out[need.label()] = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+            out[need.label()] = load_product(need, tier, root)
         except LookupError as err:
             if os.environ.get("BIDISEG_REGENERATE"):  # `nox -s build-book -- --regenerate`
                 build([fig], tier, root=root, runs=Path(os.environ.get("BIDISEG_RUNS", "runs")))
-                out[need.label()] = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+                out[need.label()] = load_product(need, tier, root)
                 continue
             raise LookupError(f"{fig} needs {need.label()} at tier {tier!r}, which is not in the archive: "
                               f"run `bidiseg plan {fig} --tier {tier}` to see the cost, then "

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["column", "largest_rise", "snapshot_column", "surface_phase"]
+__all__ = ["column", "decreasing", "largest_rise", "snapshot_column", "surface_phase"]
 
 
 def column(phi_s: ArrayLike) -> np.ndarray:
@@ -29,6 +29,28 @@ def largest_rise(phi_s: ArrayLike) -> float:
     """The largest increase of phi^s going up, max_j (p_j - min_{i <= j} p_i); 0 for a non-increasing column."""
     p = column(phi_s)
     return float(np.max(p - np.minimum.accumulate(p)))
+
+
+def decreasing(phi_s: ArrayLike, fall: float = 0.2, noise: float = 0.05) -> bool:
+    """Whether phi^s decreases with height (figure 2a: large particles on top), read on a noisy column.
+
+    Parameters
+    ----------
+    phi_s : array_like
+        The column, base first (the finite part is used, :func:`column`).
+    fall : float
+        The top value must lie at least this far below the base value.
+    noise : float
+        The column may rise by at most this much going up (:func:`largest_rise`): the mini tier's profiles are
+        time averages of 10 snapshots and carry that much noise.
+
+    Returns
+    -------
+    bool
+        True for a decreasing column.
+    """
+    p = column(phi_s)
+    return bool(p[-1] < p[0] - fall and largest_rise(p) <= noise)
 
 
 def surface_phase(phi_s: ArrayLike, margin: float = 0.1, pure: float = 0.02) -> str:

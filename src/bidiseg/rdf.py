@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["RDF", "compute", "contact_value", "pair_distances", "wrap"]
+__all__ = ["RDF", "compute", "contact_value", "first_peak", "pair_distances", "running_mean", "wrap"]
 
 MAX_BINS = 1_000_000  # the most r bins compute() accepts (r_max / dr)
 _BLOCK = 4_000_000  # values per block of the slab's per-particle shell fractions (bounds their memory)
@@ -249,3 +249,61 @@ def contact_value(r: ArrayLike, g: ArrayLike, d_l: float, below: float = 0.1, ab
     if r.shape != g.shape or not window.any():
         raise ValueError(f"need r and g of equal shape with bins in ({d_l - below:g}, {d_l + above:g})")
     return float(g[window].mean())
+
+
+def running_mean(r: ArrayLike, g: ArrayLike, width: float, mode: str = "same") -> NDArray:
+    """Running mean of g(r) over ``width`` (in d^s, rounded to a whole number of bins, at least one).
+
+    Parameters
+    ----------
+    r : array_like
+        Bin centres, evenly spaced (the median spacing is used).
+    g : array_like
+        g(r) on those bins.
+    width : float
+        Width of the window in d^s.
+    mode : {"same", "valid"}
+        As :func:`numpy.convolve`: ``"same"`` keeps one value per bin (windows at the ends run past the data,
+        counted as zeros); ``"valid"`` keeps only the windows inside the given r.
+
+    Returns
+    -------
+    ndarray
+        The smoothed g.
+    """
+    r = np.asarray(r, dtype=float)
+    n = max(1, int(round(width / float(np.median(np.diff(r))))))
+    return np.convolve(np.asarray(g, dtype=float), np.ones(n) / n, mode=mode)
+
+
+def first_peak(r: ArrayLike, g: ArrayLike, d_l: float, width: float = 0.2) -> tuple[float, float]:
+    """The nearest-neighbour peak of the large pairs (figure 9: at r ~ d^l + d^s once layered).
+
+    The highest point of g (a ``width`` running mean, :func:`running_mean`) in d^l - 0.2 < r < 2 d^l, and its
+    height over the uncorrelated level (mean g over 1.5 d^l < r < 2 d^l, 1 for independent positions).
+
+    Parameters
+    ----------
+    r : array_like
+        Bin centres in d^s, evenly spaced, reaching past 1.5 d^l.
+    g : array_like
+        g(r) on those bins.
+    d_l : float
+        Large diameter in d^s (R).
+    width : float
+        Smoothing window in d^s.
+
+    Returns
+    -------
+    position : float
+        r at the peak, in d^s.
+    height : float
+        Smoothed g at the peak over the far-field level.
+    """
+    r, g = np.asarray(r, dtype=float), np.asarray(g, dtype=float)
+    smooth = running_mean(r, g, width)
+    w, far = (r > d_l - 0.2) & (r < 2 * d_l), (r > 1.5 * d_l) & (r < 2 * d_l)
+    if not w.any() or not far.any():
+        raise ValueError(f"need bins in ({d_l - 0.2:g}, {2 * d_l:g}) and in ({1.5 * d_l:g}, {2 * d_l:g})")
+    i = int(np.argmax(smooth[w]))
+    return float(r[w][i]), float(smooth[w][i] / g[far].mean())

@@ -103,3 +103,23 @@ class RunId:
         if "R" not in values or not text.startswith("R"):
             raise ValueError(f"not a run id: {text!r} (no size ratio R first)")
         return cls(**values)
+
+
+def listed(phibar: float, known: dict[float, str]) -> str | None:
+    """Whether a run of a series is among its registered deviations (``dem.catalogue.deviations``).
+
+    The one way to match a run's phibar (a float from a dataset's coordinate) against registry keys.
+
+    Parameters
+    ----------
+    phibar : float
+        The run's depth-averaged small-particle fraction.
+    known : dict
+        phibar -> reason, as :func:`bidiseg.dem.catalogue.deviations` returns.
+
+    Returns
+    -------
+    str or None
+        The registered reason, or None when the run is not a registered deviation.
+    """
+    return next((why for pb, why in known.items() if pb is not None and abs(float(phibar) - pb) <= TOL), None)
