@@ -457,7 +457,20 @@ def fitting_subset(ds, excluded: list[float]):
 def store_fits(tier: str, root: Path) -> Path:
     """Fit the cubic and quintic fluxes to every 25-degree profile series of a tier (§6: the other angles test
     the fitted parameters, figure 17) and store the parameters, with the sha256 of the file they were fitted
-    to, in ``<tier>/fits.json`` (written atomically)."""
+    to, in ``<tier>/fits.json`` (written atomically): the ``fits`` products of the tier (:func:`read_fits`).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    root : Path
+        The archive.
+
+    Returns
+    -------
+    Path
+        The fits file (:func:`fits_path`).
+    """
     from . import fitting
 
     reg = data.Registry(root)

@@ -235,7 +235,20 @@ KNOWN_DEVIATIONS: dict[str, dict[paper.RunId, str]] = {
 
 
 def deviations(tier: str, R: float, theta: float) -> dict[float, str]:
-    """Known deviations of one series at one tier: phibar -> reason."""
+    """Known deviations of one series at one tier.
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    R, theta : float
+        The series (size ratio, slope in degrees).
+
+    Returns
+    -------
+    dict
+        phibar -> reason (match a run's phibar with :func:`bidiseg.runid.listed`).
+    """
     return {run.phibar: why for run, why in KNOWN_DEVIATIONS.get(tier, {}).items() if run.R == R and run.theta == theta}
 
 
