@@ -140,3 +140,25 @@ def test_the_flow_history_is_kept_per_start(tmp_path):
     np.testing.assert_allclose(small.u_history[:65], 20.0 + np.arange(65))
     z_base = 0.5 + 0.5 * 1.0  # the synthetic base: unit grains at z = 0.5
     np.testing.assert_allclose(small.z_com_history[:3], 30.0 + 0.1 * np.arange(3) - z_base)
+
+
+def test_a_contact_time_run_is_a_deep_tier_product(tmp_path):
+    """The t_c pair (catalogue.tc_pair) is declared at tier deep only: planned and stored there, absent elsewhere."""
+    from dataclasses import replace
+
+    from bidiseg import data, graph
+
+    assert not any(n.dataset == "tcrun" for n in graph.needs_of("dem_accuracy", "mini"))
+    need = next(n for n in graph.needs_of("dem_accuracy", "deep") if n.dataset == "tcrun")
+    assert [sc.name for sc in graph.scenes_for(need, "deep")] == [f"tcpair_R6_phi0.5_tc{need.sel['t_c']:g}"]
+    with pytest.raises(KeyError, match="deep-tier"):
+        graph.scenes_for(need, "mini")
+    run = _fake_run(tmp_path / "runs", "small_on_top", seed=1)
+    sc = catalogue.tc_pair(need.sel["t_c"])
+    (run / "scene.json").write_text(json.dumps(replace(sc, particles=replace(sc.particles, R=R)).spec()))
+    root = tmp_path / "archive"
+    root.mkdir()
+    graph.default_analysis(need, [run], graph.product_key(need, "deep"), "deep", root)
+    ds = data.load("tcrun", source="shipped", root=root, tier="deep", **need.sel)
+    assert ds.attrs["t_c"] == need.sel["t_c"] and json.loads(ds.attrs["steady_detected_at"]) == 500.0
+    assert ds.phi_s_samples.dims == ("sample", "z") and ds.t_history.attrs["units"] == "(d^s/g)^(1/2)"

@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -45,10 +45,20 @@ class Need:
     dataset: str
     selectors: tuple[tuple[str, float], ...]
     params: tuple[tuple[str, float], ...] = ()
+    #: the tiers this need exists at (empty: every tier); not part of the product key
+    tiers: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, dataset: str, params: dict | None = None, **selectors) -> Need:
         return cls(dataset, tuple(sorted(selectors.items())), tuple(sorted((params or {}).items())))
+
+    def only(self, *tiers: str) -> Need:
+        """This need, declared at ``tiers`` only (e.g. the deep tier's contact-time pair)."""
+        return replace(self, tiers=tiers)
+
+    def applies(self, tier: str) -> bool:
+        """Is this need declared at ``tier``?"""
+        return not self.tiers or tier in self.tiers
 
     @property
     def sel(self) -> dict:
@@ -56,6 +66,11 @@ class Need:
 
     def label(self) -> str:
         return self.dataset + "(" + ", ".join(f"{k}={v:g}" for k, v in self.selectors) + ")"
+
+
+def needs_of(fig: str, tier: str) -> list[Need]:
+    """The needs page ``fig`` declares at ``tier`` (:data:`FIGURES`, without those declared at other tiers only)."""
+    return [n for n in FIGURES[fig] if n.applies(tier)]
 
 
 def _profiles(R: float, theta: float) -> Need:
@@ -99,7 +114,9 @@ FIGURES: dict[str, list[Need]] = {
     # the pages that are not figures: Table 1 shows the fits stored with the archive, the DEM-accuracy page one run
     # of each series at every tier it was regenerated at; the ledger (intro) reads through bidiseg.claims
     "table1": [_fits(3), _fits(6)],
-    "dem_accuracy": [_profiles(3, 25), _profiles(6, 25)],
+    # the "What DEM accuracy costs" page: the series of each tier, and the deep tier's contact-time pair
+    "dem_accuracy": [_profiles(3, 25), _profiles(6, 25)]
+    + [Need.of("tcrun", R=6, phibar=0.5, t_c=t_c).only("deep") for t_c in catalogue.TC_PAIR_TC],
 }
 
 #: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
@@ -141,6 +158,11 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
         if name not in cat:
             raise KeyError(f"no catalogue run {name} for {need.label()}")
         return [cat[name]]
+    if need.dataset == "tcrun":
+        name = catalogue.tc_pair(s["t_c"]).name
+        if not need.applies(tier) or name not in cat:
+            raise KeyError(f"no catalogue run {name} for {need.label()} at tier {tier!r} (the t_c pair is deep-tier)")
+        return [cat[name]]
     if need.dataset in ("spacetime", "rdf", "field2d", "snapshots"):
         name = f"shear_R6_Phi{s['Phi']:g}"
         if s.get("long"):  # the tier's long box (catalogue.LONG_SHEAR)
@@ -161,7 +183,7 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: of §2.1, the initial_condition dimension and steady_certificate (products.two_sided_series).
 #: fits 1: store_fits of 2026-12-16 (stored in <tier>/fits.json, checked against its series' hash, not registered).
 PRODUCER_VERSIONS: dict[str, int] = {"profiles": 3, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
-                                     "field2d": 1, "fits": 1}
+                                     "field2d": 1, "fits": 1, "tcrun": 1}
 
 
 def product_key(need: Need, tier: str) -> str:
@@ -259,7 +281,7 @@ def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path
     unknown = [f for f in figs if f not in FIGURES]
     if unknown:
         raise KeyError(f"unknown figure(s) {unknown}; known: {', '.join(sorted(FIGURES))}")
-    return plan_needs(list(dict.fromkeys(m for f in figs for n in FIGURES[f] for m in (*inputs(n), n))), tier, root,
+    return plan_needs(list(dict.fromkeys(m for f in figs for n in needs_of(f, tier) for m in (*inputs(n), n))), tier, root,
                       runs)
 
 
@@ -314,6 +336,8 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
         ds = products.rdf_dataset(run_dirs[0])
     elif need.dataset == "field2d":
         ds = products.field2d(run_dirs[0], c=0.2 if c is None else c)
+    elif need.dataset == "tcrun":
+        ds = products.tc_run(run_dirs[0])
     elif need.dataset == "fits":  # from the archived series (built before it: plan lists inputs first)
         return store_fits(tier, root)
     else:
@@ -620,7 +644,7 @@ def available(fig: str, tier: str, root: Path | None = None) -> tuple[list[tuple
         The needs not in the archive.
     """
     found, absent = [], []
-    for need in FIGURES[fig]:
+    for need in needs_of(fig, tier):
         try:
             found.append((need, require_one(need, tier, root)))
         except LookupError:
@@ -646,7 +670,7 @@ def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
     import os
 
     out = {}
-    for need in FIGURES[fig]:
+    for need in needs_of(fig, tier):
         try:
             out[need.label()] = load_product(need, tier, root)
         except LookupError as err:

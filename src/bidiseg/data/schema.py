@@ -30,7 +30,34 @@ SCHEMAS: dict[str, dict] = {
             "bulk_Phi": (("phibar",), ONE, "bulk solids fraction: median Phi over h/4 < z < 3h/4"),
             "slip": (("phibar",), ONE, "base slip u(0) / u(0.95 h)"),
             "n_large": (("phibar",), ONE, "number of large grains in the flow"),
+            # version 3: the flow stage's record, per worker chunk (NaN-padded between runs)
+            "t_history": (("phibar", "step"), TIME, "time since the flow started, per chunk of the flow stage"),
+            "u_history": (("phibar", "step"), VELOCITY, "mass-weighted mean down-slope velocity of the flowing grains"),
+            "z_com_history": (("phibar", "step"), LENGTH, "centre of mass of the large grains, above the base"),
+            # a tier run from both starts of §2.1 (products.two_sided_series): each start's values; the variables
+            # above then hold the mean over the starts, and the per-sample ones gain initial_condition after phibar
+            "phi_s_ic": (("phibar", "initial_condition", "z"), ONE, "time-averaged phi^s of each start"),
+            "h_ic": (("phibar", "initial_condition"), LENGTH, "free-surface height of each start"),
+            "bulk_Phi_ic": (("phibar", "initial_condition"), ONE, "bulk solids fraction of each start"),
+            "slip_ic": (("phibar", "initial_condition"), ONE, "base slip u(0) / u(0.95 h) of each start"),
+            "n_large_ic": (("phibar", "initial_condition"), ONE, "number of large grains of each start"),
         },
+    },
+    # one run of the deep tier's contact-time test (catalogue.tc_pair): dem.products.chute_profile with provenance
+    "tcrun": {
+        "vars": {
+            "phi_s": (("z",), ONE, "small-particle concentration phi^s (B2), time-averaged over the samples"),
+            "Phi": (("z",), ONE, "total solids volume fraction Phi = Phi^s + Phi^l (B1)"),
+            "u": (("z",), VELOCITY, "down-slope velocity u (B5), time-averaged"),
+            "phi_s_samples": (("sample", "z"), ONE, "phi^s of each sampled snapshot"),
+            "z_com": (("sample",), LENGTH, "centre of mass of the large grains in each sample, above the base"),
+            "t_sample": (("sample",), TIME, "time of each sample since the flow started"),
+            "t_history": (("step",), TIME, "time since the flow started, per chunk of the flow stage"),
+            "u_history": (("step",), VELOCITY, "mass-weighted mean down-slope velocity of the flowing grains"),
+            "z_com_history": (("step",), LENGTH, "centre of mass of the large grains, above the base"),
+        },
+        "coords": {"z": (LENGTH, "slope-normal height above the base")},
+        "attrs": ["R", "theta", "phibar", "t_c", "c"],
     },
     "spacetime": {
         "vars": {
@@ -84,6 +111,15 @@ class SchemaError(ValueError):
     """A dataset does not match its schema; the message names the variable."""
 
 
+def _allowed_dims(ds: xr.Dataset, dims: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """A series run from both starts (an ``initial_condition`` dimension) keeps its per-sample and history
+    variables per start: ``initial_condition`` right after ``phibar``."""
+    dims = tuple(dims)
+    if "initial_condition" in ds.dims and dims[:1] == ("phibar",) and "initial_condition" not in dims:
+        return [dims, dims[:1] + ("initial_condition",) + dims[1:]]
+    return [dims]
+
+
 def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
     if name not in SCHEMAS:
         raise SchemaError(f"unknown dataset {name!r}; known: {sorted(SCHEMAS)}")
@@ -96,7 +132,8 @@ def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
         if ds[var].attrs.get("units") != units:
             raise SchemaError(f"{name}: variable {var!r} has units {ds[var].attrs.get('units')!r}, expected {units!r}")
     for var, (dims, units, _) in sch.get("optional", {}).items():
-        if var in ds.variables and (tuple(ds[var].dims) != tuple(dims) or ds[var].attrs.get("units") != units):
+        if var in ds.variables and (tuple(ds[var].dims) not in _allowed_dims(ds, dims)
+                                    or ds[var].attrs.get("units") != units):
             raise SchemaError(f"{name}: optional variable {var!r} must have dims {dims} and units {units!r}, got "
                               f"{ds[var].dims} and {ds[var].attrs.get('units')!r}")
     for coord, (units, _) in sch["coords"].items():

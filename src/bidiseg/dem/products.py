@@ -160,6 +160,31 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
     )
 
 
+def tc_run(run_dir: Path) -> xr.Dataset:
+    """One run of the deep tier's contact-time test (catalogue.tc_pair) as the ``tcrun`` dataset: its
+    :func:`chute_profile` (time-averaged and per-sample phi^s, Phi, u, the flow history and quality) with provenance.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The finished run.
+
+    Returns
+    -------
+    xarray.Dataset
+        The ``tcrun`` schema; attributes R, theta, phibar, t_c, c, the flow quality and the run's cost.
+    """
+    scene, _, prov = run_info(Path(run_dir))
+    ds = chute_profile(Path(run_dir))
+    for k in ("h", "bulk_Phi", "slip", "n_large"):
+        ds.attrs[k] = float(ds[k])
+    ds = ds.drop_vars(["h", "bulk_Phi", "slip", "n_large"])
+    ds.attrs["steady_detected_at"] = json.dumps(ds.attrs.pop("steady_at"))  # null: a fixed window, no detector
+    return ds.assign_attrs(_provenance(scene, prov["launches"][-1]) | {
+        "R": scene.particles.R, "theta": scene.flow.theta, "phibar": scene.particles.phibar,
+        "title": f"contact-time test run {scene.name} (t_c = {scene.contact.t_c:g} (d^s/g)^(1/2))"})
+
+
 def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
     """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance.
 
