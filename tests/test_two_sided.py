@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from bidiseg.dem import catalogue, products
+from bidiseg.dem.run import run_dir
 
 R, PHIBAR = 3, 0.5
 N_SAMPLES = 10
@@ -29,7 +30,7 @@ def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR):
     uniformly mixed over 0-60 d^s, the large ones lifted by ``large_lift`` d^s and drifting by ``drift`` d^s per
     sample."""
     sc = catalogue.chute(R, phibar, 25, "deep", initial_condition=ic)
-    d = root / f"{sc.name}-{sc.key()}"
+    d = run_dir(sc, root)
     (d / "dumps").mkdir(parents=True)
     (d / "scene.json").write_text(json.dumps(sc.spec()))
     hist = [[sc.flow.settle_time + 10.0 * k, 20.0 + k, 30.0 + 0.1 * k] for k in range(60 + 5 * seed)]
@@ -99,6 +100,7 @@ def test_one_start_alone_is_kept_but_never_certified(tmp_path):
     assert np.isnan(ds.phi_s_ic.sel(phibar=PHIBAR, initial_condition="small_on_top")).all()
     cert = _cert(ds)
     assert not cert["certified"] and "one initial condition" in cert["reason"]
+    assert products.runs_in(ds) == {(PHIBAR, "large_on_top")}  # the archive lists the other start as missing
 
 
 def test_two_runs_of_one_start_at_one_phibar_are_refused(tmp_path):
@@ -162,3 +164,20 @@ def test_a_contact_time_run_is_a_deep_tier_product(tmp_path):
     ds = data.load("tcrun", source="shipped", root=root, tier="deep", **need.sel)
     assert ds.attrs["t_c"] == need.sel["t_c"] and json.loads(ds.attrs["steady_detected_at"]) == 500.0
     assert ds.phi_s_samples.dims == ("sample", "z") and ds.t_history.attrs["units"] == "(d^s/g)^(1/2)"
+
+
+def test_archiving_a_deep_series_counts_each_start(tmp_path):
+    """One start of one phibar finished: the series is stored without a product key, and its other start is listed
+    as missing (a phibar is not complete until both starts are in)."""
+    from bidiseg import data, graph
+
+    runs, root = tmp_path / "runs", tmp_path / "archive"
+    root.mkdir()
+    _fake_run(runs, "small_on_top", seed=1)
+    log = graph.archive_finished("deep", runs, root)
+    assert any("profiles_R3_theta25" in line and "missing" in line for line in log), log
+    ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
+    assert "chute_R3_phi0.5_th25_largetop" in json.loads(ds.attrs["missing_runs"])
+    assert 0.5 in json.loads(ds.attrs["missing_phibar"])
+    need = graph.Need.of("profiles", R=3, theta=25)
+    assert not graph.plan_needs([need], "deep", root, runs)[0].present

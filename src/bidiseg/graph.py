@@ -425,9 +425,12 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
         rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
         ds, merged = _merge_archived(need, ds, rel, root, tier, replaced)
         have = [float(pb) for pb in ds.phibar.values]
-        missing = sorted(sc.particles.phibar for sc in scenes
-                         if not any(abs(sc.particles.phibar - pb) < 1e-9 for pb in have))
+        held = products.runs_in(ds)
+        lacking = [sc for sc in scenes if not any(abs(sc.particles.phibar - pb) < 1e-9 and sc.flow.initial_condition == ic
+                                                  for pb, ic in held)]
+        missing = sorted({sc.particles.phibar for sc in lacking})
         ds.attrs["missing_phibar"] = json.dumps(missing)
+        ds.attrs["missing_runs"] = json.dumps(sorted(sc.name for sc in lacking))
         data.save(ds, need.dataset, rel, dict(need.sel, tier=tier), root,
                   key=None if missing else product_key(need, tier))
         log.append(f"{rel}: {len(have)} runs" + (f", missing phibar {missing}" if missing else ", complete")

@@ -217,6 +217,16 @@ PER_START_VARS = ("phi_s", "h", "bulk_Phi", "slip", "n_large")
 PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "t_sample")
 
 
+def runs_in(ds: xr.Dataset) -> set[tuple[float, str]]:
+    """The (phibar, initial condition) runs a series holds: per start where it has an ``initial_condition``
+    dimension (a start with no finite phi^s is absent), else one small-on-top run per phibar."""
+    if "phi_s_ic" not in ds.data_vars:
+        return {(float(pb), "small_on_top") for pb in ds.phibar.values}
+    ok = np.any(np.isfinite(ds.phi_s_ic.values), axis=-1)
+    return {(float(pb), str(ic)) for i, pb in enumerate(ds.phibar.values)
+            for j, ic in enumerate(ds.initial_condition.values) if ok[i, j]}
+
+
 def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
     """A series whose phibar were each run from both starts of §2.1 (small on top, large on top).
 
