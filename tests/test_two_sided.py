@@ -181,3 +181,20 @@ def test_archiving_a_deep_series_counts_each_start(tmp_path):
     assert 0.5 in json.loads(ds.attrs["missing_phibar"])
     need = graph.Need.of("profiles", R=3, theta=25)
     assert not graph.plan_needs([need], "deep", root, runs)[0].present
+
+
+def test_fits_leave_out_exactly_the_runs_the_steady_gate_refuses(tmp_path):
+    """One criterion for every run: a series with per-sample data is fitted to its certified phibar only; a series
+    without them falls back to the registered deviations and says it is ungated."""
+    from bidiseg import data, graph
+
+    good = products.series([_fake_run(tmp_path, "small_on_top", seed=1), _fake_run(tmp_path, "large_on_top", seed=2)])
+    drifting = products.series([_fake_run(tmp_path / "d", "small_on_top", seed=1, phibar=0.6),
+                                _fake_run(tmp_path / "d", "large_on_top", drift=1.0, seed=2, phibar=0.6)])
+    both, _ = products.merge_series(good, drifting, replace_if=lambda pb, run: True)
+    excluded, gate = graph.fit_exclusions(both, "deep")
+    assert gate and list(excluded) == [0.6] and "not certified" in excluded[0.6]
+    legacy = data.load("profiles", source="shipped", tier="mini", R=3, theta=25)
+    assert "phi_s_samples" not in legacy.data_vars
+    excluded, gate = graph.fit_exclusions(legacy, "mini")
+    assert gate is None and set(excluded) == set(catalogue.deviations("mini", 3, 25))

@@ -462,6 +462,33 @@ def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: d
     return merged, log
 
 
+def fit_exclusions(ds, tier: str) -> tuple[dict[float, str], str | None]:
+    """Which runs of a profiles series a fit leaves out, by one criterion for every run of the series.
+
+    A series with per-sample data (profiles producer >= 2) is gated: every phibar that fails the steady gate
+    (:func:`bidiseg.steadiness.series_gate`; a certified pair of starts where the tier runs both) is left out,
+    whatever its profile.  A series archived before (no per-sample data) cannot be gated: the registered
+    deviations (catalogue.KNOWN_DEVIATIONS) are left out, as before, and the fit is ungated.
+
+    Returns
+    -------
+    excluded : dict
+        phibar -> why it is left out.
+    gate : str or None
+        The criterion applied (None: ungated, registered deviations only).
+    """
+    from . import steadiness
+
+    if "phi_s_samples" not in ds.data_vars:
+        return {pb: "registered deviation" for pb in catalogue.deviations(tier, ds.attrs["R"], ds.attrs["theta"])}, None
+    out = {}
+    for pb in ds.phibar.values:
+        ok, why = steadiness.series_gate(ds, float(pb))
+        if not ok:
+            out[float(pb)] = why
+    return out, "steady gate (bidiseg.steadiness.series_gate), applied to every run"
+
+
 def fitting_subset(ds, excluded: list[float]):
     """The series without the runs listed as known deviations (catalogue.KNOWN_DEVIATIONS).
 
@@ -508,8 +535,8 @@ def store_fits(tier: str, root: Path) -> Path:
         if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier or e["selectors"].get("theta") != paper.FIT_THETA:
             continue
         ds = data.load("profiles", root=root, **e["selectors"])
-        excluded = sorted(catalogue.deviations(tier, ds.attrs["R"], ds.attrs["theta"]))
-        ds = fitting_subset(ds, excluded)
+        excluded, gate = fit_exclusions(ds, tier)
+        ds = fitting_subset(ds, list(excluded))
         n_prof = int(np.sum(np.any(np.isfinite(ds["phi_s"].values), axis=1)))
         fits = {}
         for kind in ("cubic", "quintic"):
@@ -524,7 +551,7 @@ def store_fits(tier: str, root: Path) -> Path:
             fits[kind] = {"params": f.params, "stderr": f.stderr, "rms": f.rms, "n_points": f.n,
                           "n_profiles": n_prof, "success": f.success}
         out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits,
-                          "excluded_phibar": excluded}
+                          "excluded_phibar": sorted(excluded)} | ({"inclusion": gate, "excluded_why": excluded} if gate else {})
     path = fits_path(tier, root)
     tmp = path.with_name(".fits.json.tmp")
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
