@@ -16,14 +16,33 @@ sphinx:
     mathjax_path: ../mathjax/tex-chtml.js
     html_extra_path: [_extra]
     # thebe is off (no live kernels offline); without sphinx_thebe its config script is not emitted twice
+    # this list replaces jupyter-book's (extra_extensions below would be overridden by it): the API page's autodoc
+    # and napoleon are here, with bidiseg_api (book/_ext, on the path through local_extensions)
     extensions: [sphinx_togglebutton, sphinx_copybutton, myst_nb, jupyter_book, sphinx_external_toc,
-                 sphinx_design, sphinx_book_theme, sphinx_comments]
+                 sphinx_design, sphinx_book_theme, sphinx_comments, sphinx.ext.autodoc, sphinx.ext.napoleon,
+                 bidiseg_api]
+    # the API page (api.md): NumPy docstrings, members in source order, no type hints in signatures (the
+    # Parameters sections give the types, as plain text: napoleon_use_param/rtype false)
+    autodoc_member_order: bysource
+    autodoc_typehints: none
+    napoleon_google_docstring: false
+    napoleon_use_param: false
+    napoleon_use_rtype: false
+    napoleon_use_ivar: true
+    # -n: a type written in a docstring's Attributes section ("ndarray", "list of str") is text, not a target;
+    # references to the package's own (capitalised) classes stay checked
+    nitpick_ignore_regex: [["py:class", "[^A-Z].*"]]
+    # private helpers named in public docstrings of modules other than this page's: to be removed with the refs
+    nitpick_ignore: [["py:mod", "deck"], ["py:func", "_model_claim"], ["py:func", "_parameter_claim"],
+                     ["py:func", "_frames_gate"]]
     html_context: {default_mode: light}
     html_show_copyright: false
     nb_merge_streams: true
     nb_render_markdown_format: myst  # tables in Markdown outputs (the intro page status table)
     suppress_warnings: ["mystnb.unknown_mime_type"]
   extra_extensions: []
+  local_extensions:
+    bidiseg_api: _ext
 
 html:
   favicon: favicon.png

@@ -35,3 +35,6 @@ parts:
       - file: accuracy
       - file: dem_accuracy
       - file: hard_cases
+  - caption: Reference
+    chapters:
+      - file: api

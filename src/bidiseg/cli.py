@@ -8,7 +8,10 @@ import json
 import sys
 from pathlib import Path
 
+from . import paper
 from .dem.checkpoint import CheckpointError  # stdlib only: keeps `--help` light
+
+__all__ = ["main", "UserError", "TIER_NAMES"]
 
 #: the fidelity tiers (bidiseg.dem.catalogue.TIERS), listed here so that `--help` needs no LAMMPS import
 TIER_NAMES = ("smoke", "mini", "midi", "laptop", "paper", "deep")
@@ -370,6 +373,18 @@ def _add_build_options(b: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``bidiseg`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 success, 1 a failed check or fit, 2 a mistake in the command line or the data.
+    """
     from . import __version__
 
     ap = argparse.ArgumentParser(prog="bidiseg", description="Replication package for Gamble, Webb, Gray & Johnson "
@@ -448,7 +463,8 @@ def main(argv: list[str] | None = None) -> int:
     ft.add_argument("files", nargs="+", metavar="FILE.nc", help="profiles datasets (from bidiseg cg or the archive)")
     ft.add_argument("--flux", required=True, choices=["cubic", "quintic"], help="flux function: cubic (A, phi_n) "
                     "or quintic (B1..B4)")
-    ft.add_argument("--D0", type=float, default=0.04, help="dimensionless diffusivity D0 (default: 0.04, §5)")
+    ft.add_argument("--D0", type=float, default=paper.D0,
+                    help=f"dimensionless diffusivity D0 (default: {paper.D0:g}, §5)")
     ft.add_argument("--spacing", type=float, default=None, metavar="S",
                     help="fit-point spacing in d^s (default: the paper's rule, the smallest whole number of d^s "
                          "above the coarse-graining width c stored in the files: 3 at R = 3, 5 at R = 6)")

@@ -1,9 +1,9 @@
-r"""Coarse-graining particle data into continuum fields, Appendix B (B1)-(B5).
+r"""Coarse-graining particle data into continuum fields, Appendix B (B1)-(B5)::
 
-(B1)  Phi^v(z) = 1/(Lx Ly) sum_{i in S^v} V_i  exp(-(z - z_i)^2 / 2c^2) / (sqrt(2 pi) c)  H(3c - |z - z_i|)
-(B2)  phi^v = Phi^v / Phi,  Phi = Phi^s + Phi^l        (NaN where Phi = 0: no material there)
-(B3)  Phi^v(y, z) = 1/Lx sum V_i exp(-r_i^2/2c^2) / (2 pi c^2) H(3c - r_i),  r_i^2 = (y - y_i)^2 + (z - z_i)^2  (periodic in y)
-(B5)  u(z) = 1/(Lx Ly Phi(z)) sum_i V_i u_i exp(-(z - z_i)^2/2c^2) / (sqrt(2 pi) c) H(3c - |z - z_i|)
+  (B1)  Phi^v(z) = 1/(Lx Ly) sum_{i in S^v} V_i  exp(-(z - z_i)^2 / 2c^2) / (sqrt(2 pi) c)  H(3c - |z - z_i|)
+  (B2)  phi^v = Phi^v / Phi,  Phi = Phi^s + Phi^l        (NaN where Phi = 0: no material there)
+  (B3)  Phi^v(y, z) = 1/Lx sum V_i exp(-r_i^2/2c^2) / (2 pi c^2) H(3c - r_i),  r_i^2 = (y - y_i)^2 + (z - z_i)^2  (periodic in y)
+  (B5)  u(z) = 1/(Lx Ly Phi(z)) sum_i V_i u_i exp(-(z - z_i)^2/2c^2) / (sqrt(2 pi) c) H(3c - |z - z_i|)
 
 Each particle touches only the grid points within 3c of it, so the cost is linear in the number of
 particles (``N * 6c/dz`` kernel evaluations on a uniform grid, or for wide kernels a convolution no longer than
@@ -19,10 +19,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Profile1D", "profile_1d", "velocity_1d", "field_2d", "free_surface", "time_average", "SPECIES"]
+__all__ = ["Profile1D", "profile_1d", "velocity_1d", "field_2d", "free_surface", "time_average", "plateau_deviation",
+           "SPECIES", "MAX_SPANS"]
 
-SPECIES = {"s": 0, "l": 1}  # species codes: 0 = small, 1 = large
-MAX_SPANS = 100  # the largest c accepted, in units of the extent of the grid and the particles
+#: species codes: 0 = small, 1 = large
+SPECIES = {"s": 0, "l": 1}
+#: the largest c accepted, in units of the extent of the grid and the particles
+MAX_SPANS = 100
 
 
 def _validate(z_i: NDArray, d_i: NDArray, species: NDArray, c: float, grid: NDArray) -> None:
@@ -141,12 +144,25 @@ def _gauss_sum_direct(z_i: NDArray, weights: NDArray, grid: NDArray, c: float) -
 
 @dataclass
 class Profile1D:
+    """Volume fractions of the two species on a grid of heights (B1), from :func:`profile_1d`.
+
+    Attributes
+    ----------
+    z : ndarray
+        The grid.
+    Phi_s : ndarray
+        Volume fraction Phi^s(z) of the small grains (B1).
+    Phi_l : ndarray
+        Volume fraction Phi^l(z) of the large grains.
+    """
+
     z: NDArray
     Phi_s: NDArray
     Phi_l: NDArray
 
     @property
     def Phi(self) -> NDArray:
+        """The total solids fraction Phi = Phi^s + Phi^l (B2)."""
         return self.Phi_s + self.Phi_l
 
     @property
@@ -174,7 +190,28 @@ def profile_1d(
 
     An empty species raises (a silent zero field hides a selection bug) unless ``allow_empty``; so do a width
     ``c`` that is not finite and > 0 or exceeds ``MAX_SPANS`` times the extent of ``z`` and ``z_i``, and box
-    lengths ``Lx``, ``Ly`` that are not finite and > 0 (ValueError naming the argument)."""
+    lengths ``Lx``, ``Ly`` that are not finite and > 0 (ValueError naming the argument).
+
+    Parameters
+    ----------
+    z_i, d_i : array_like
+        Heights and diameters of the particles.
+    species : array_like
+        0 (small) or 1 (large) per particle (:data:`SPECIES`).
+    Lx, Ly : float
+        Box lengths in x and y (the area the fractions are per).
+    z : array_like
+        Uniform, increasing output grid.
+    c : float
+        Coarse-graining width (the Gaussian is cut at 3c).
+    allow_empty : bool
+        Accept a snapshot holding one species only.
+
+    Returns
+    -------
+    Profile1D
+        Phi^s(z) and Phi^l(z); ``.phi_s`` is (B2).
+    """
     z_i, d_i, species, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, species, z))
     _validate(z_i, d_i, species, c, z)
     _check_lengths(Lx=Lx, Ly=Ly)
@@ -190,7 +227,24 @@ def profile_1d(
 def velocity_1d(
     z_i: ArrayLike, d_i: ArrayLike, u_i: ArrayLike, Lx: float, Ly: float, z: ArrayLike, c: float
 ) -> NDArray:
-    """(B5): volume-weighted coarse-grained velocity u(z) (NaN where Phi = 0)."""
+    """(B5): volume-weighted coarse-grained velocity u(z) (NaN where Phi = 0).
+
+    Parameters
+    ----------
+    z_i, d_i, u_i : array_like
+        Heights, diameters and velocities of the particles.
+    Lx, Ly : float
+        Box lengths in x and y.
+    z : array_like
+        Uniform, increasing output grid.
+    c : float
+        Coarse-graining width.
+
+    Returns
+    -------
+    ndarray
+        u on ``z``.
+    """
     z_i, d_i, u_i, z = (np.asarray(a, dtype=float) for a in (z_i, d_i, u_i, z))
     _validate(z_i, d_i, np.zeros_like(z_i), c, z)
     _check_lengths(Lx=Lx, Ly=Ly)
@@ -219,7 +273,28 @@ def field_2d(
     """(B3)-(B4): Phi^s(y, z), Phi^l(y, z) with the 2-D Gaussian, periodic in y (period Ly).
 
     The radial cut-off H(3c - r) couples y and z, so the sum runs per particle over the (y, z) points
-    of its 3c square and keeps those inside the disc."""
+    of its 3c square and keeps those inside the disc.
+
+    Parameters
+    ----------
+    y_i, z_i, d_i : array_like
+        Positions and diameters of the particles.
+    species : array_like
+        0 (small) or 1 (large) per particle.
+    Lx, Ly : float
+        Box lengths (``Ly`` is the period in y; 6c must not exceed it).
+    y, z : array_like
+        Uniform, increasing output grids.
+    c : float
+        Coarse-graining width.
+    allow_empty : bool
+        Accept a snapshot holding one species only.
+
+    Returns
+    -------
+    tuple of ndarray
+        Phi^s(y, z) and Phi^l(y, z), each of shape ``(len(y), len(z))``.
+    """
     y_i, z_i, d_i, species, y, z = (np.asarray(a, dtype=float) for a in (y_i, z_i, d_i, species, y, z))
     _validate(z_i, d_i, species, c, z)
     _validate(y_i, d_i, species, c, y)
@@ -258,7 +333,27 @@ def field_2d(
 
 def free_surface(z: ArrayLike, Phi: ArrayLike, threshold: float = 0.1) -> float:
     """Height where the (time-averaged) solids fraction Phi first falls below ``threshold`` going up from
-    its maximum (Appendix B: 0.1; figure 5c uses 0.2 with c = 4.8 d^l), linearly interpolated."""
+    its maximum (Appendix B: 0.1; figure 5c uses 0.2 with c = 4.8 d^l), linearly interpolated.
+
+    Parameters
+    ----------
+    z : array_like
+        Increasing heights.
+    Phi : array_like
+        Solids fraction at ``z``.
+    threshold : float
+        The value that marks the surface.
+
+    Returns
+    -------
+    float
+        The free-surface height h.
+
+    Raises
+    ------
+    ValueError
+        If Phi never falls below ``threshold`` above its maximum.
+    """
     z, Phi = np.asarray(z, float), np.asarray(Phi, float)
     top = int(np.argmax(Phi))
     above = np.flatnonzero(Phi[top:] < threshold)
@@ -270,7 +365,18 @@ def free_surface(z: ArrayLike, Phi: ArrayLike, threshold: float = 0.1) -> float:
 
 
 def time_average(profiles: list[Profile1D]) -> Profile1D:
-    """Average Phi^s and Phi^l over snapshots (phi^s is then taken from the averaged fractions)."""
+    """Average Phi^s and Phi^l over snapshots (phi^s is then taken from the averaged fractions).
+
+    Parameters
+    ----------
+    profiles : list of Profile1D
+        Snapshots on one grid.
+
+    Returns
+    -------
+    Profile1D
+        The averaged fractions.
+    """
     if not profiles:
         raise ValueError("no snapshots to average")
     return Profile1D(
@@ -281,8 +387,26 @@ def time_average(profiles: list[Profile1D]) -> Profile1D:
 
 
 def plateau_deviation(c: ArrayLike, phi_s_of_c: ArrayLike, c_star: float, factor: float = 1.5) -> NDArray:
-    """Figure 19: max |phi_s(c) - phi_s(c_star)| over c_star / factor <= c <= c_star * factor, per row of
-    ``phi_s_of_c`` (runs x widths; phi_s(c_star) interpolated in log c).  Small on a plateau of insensitivity."""
+    """Figure 19: ``max |phi_s(c) - phi_s(c_star)|`` over ``c_star / factor <= c <= c_star * factor``, per row.
+
+    Small on a plateau of insensitivity to the coarse-graining width.
+
+    Parameters
+    ----------
+    c : array_like
+        Increasing coarse-graining widths.
+    phi_s_of_c : array_like
+        phi^s against ``c``, one row per run (runs x widths).
+    c_star : float
+        The width judged; phi_s(c_star) is interpolated in log c.
+    factor : float
+        Half-width of the window, as a factor on ``c_star``.
+
+    Returns
+    -------
+    ndarray
+        The largest deviation per run.
+    """
     c, rows = np.asarray(c, dtype=float), np.atleast_2d(np.asarray(phi_s_of_c, dtype=float))
     ref = np.array([np.interp(np.log(c_star), np.log(c), row) for row in rows])
     window = (c >= c_star / factor) & (c <= c_star * factor)

@@ -28,9 +28,10 @@ from . import paper
 from .model import Flux, flux_from_params
 from .steady import Solver
 
-__all__ = ["FitResult", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms", "surface_mismatch",
-           "PARAM_NAMES", "default_spacing", "FLAT_TOL"]
+__all__ = ["FitResult", "FitPoints", "fit_profiles", "extract_flux", "fit_points", "thin", "model_on", "rms",
+           "surface_mismatch", "PARAM_NAMES", "default_spacing", "FLAT_TOL", "RANGE_TOL", "IDENTIFIABLE_RCOND"]
 
+#: the parameters of each flux, in the order of the fit's parameter vector
 PARAM_NAMES = {"cubic": ("A", "phi_n"), "quintic": ("B1", "B2", "B3", "B4"), "quadratic": ("A",)}
 _DEFAULT_X0 = {
     "cubic": {"A": 0.2, "phi_n": 0.8},
@@ -41,7 +42,19 @@ _DEFAULT_X0 = {
 
 @dataclass
 class FitPoints:
-    """The data the fit sees: per profile, its phibar, h, the chosen heights and values."""
+    """The data the fit sees: per profile, its phibar, h, the chosen heights and values.
+
+    Attributes
+    ----------
+    phibar : ndarray
+        Depth-mean concentration of each profile.
+    h : ndarray
+        Flow depth of each profile.
+    z : list of ndarray
+        Per profile, the fit points' heights.
+    phi : list of ndarray
+        Per profile, phi^s at those heights.
+    """
 
     phibar: NDArray
     h: NDArray
@@ -50,11 +63,44 @@ class FitPoints:
 
     @property
     def n(self) -> int:
+        """The number of fit points over all profiles."""
         return int(sum(len(z) for z in self.z))
 
 
 @dataclass
 class FitResult:
+    """A fit of one flux to a set of profiles (made by :func:`fit_profiles`).
+
+    Attributes
+    ----------
+    flux_kind : str
+        ``"cubic"``, ``"quintic"`` or ``"quadratic"``.
+    params : dict
+        Fitted parameters by the paper's names (NaN for a failed fit).
+    stderr : dict
+        Their linearised standard errors.
+    cov : ndarray
+        Covariance of the parameters, in the order of :data:`PARAM_NAMES`.
+    rss : float
+        Residual sum of squares.
+    n : int
+        Number of fit points.
+    D0 : float
+        The diffusivity the model used.
+    success : bool
+        Whether both stages converged and the segregation strength is resolved (> 2 standard errors).
+    nfev : int
+        Model evaluations.
+    nelder_mead : dict
+        The Nelder-Mead stage's parameters, before polishing.
+    points : FitPoints
+        The data fitted.
+    bootstrap : dict
+        Parameter -> (2.5 %, 97.5 %) residual-bootstrap percentiles, if asked for.
+    message : str
+        Why the fit failed (empty when it succeeded).
+    """
+
     flux_kind: str
     params: dict[str, float]
     stderr: dict[str, float]
@@ -71,15 +117,30 @@ class FitResult:
 
     @property
     def flux(self) -> Flux:
+        """The fitted flux function."""
         return flux_from_params(self.flux_kind, self.params)
 
     @property
     def rms(self) -> float:
+        """Root-mean-square residual, ``sqrt(rss / n)``."""
         return float(np.sqrt(self.rss / self.n))
 
 
 def thin(z: NDArray, spacing: float) -> NDArray:
-    """Indices of z (sorted) taken greedily so consecutive points are at least ``spacing`` apart."""
+    """Indices of ``z`` taken greedily from the first so consecutive points are at least ``spacing`` apart.
+
+    Parameters
+    ----------
+    z : ndarray
+        Increasing heights.
+    spacing : float
+        Smallest separation, in the units of ``z``.
+
+    Returns
+    -------
+    ndarray of int
+        The kept indices.
+    """
     keep = []
     last = -np.inf
     for i, zi in enumerate(z):
@@ -90,7 +151,25 @@ def thin(z: NDArray, spacing: float) -> NDArray:
 
 
 def fit_points(ds: xr.Dataset, spacing: float) -> FitPoints:
-    """Pick the fit points: finite phi_s with 0 <= z < h, thinned to ``spacing`` (in the units of z)."""
+    """Pick the fit points: finite phi_s with 0 <= z < h, thinned to ``spacing`` (§6).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        ``phi_s(phibar, z)`` and ``h(phibar)``.
+    spacing : float
+        Smallest separation of fit points, in the units of z (d^s).
+
+    Returns
+    -------
+    FitPoints
+        Per profile, the chosen heights and values.
+
+    Raises
+    ------
+    ValueError
+        If ``ds`` lacks ``phi_s`` or ``h``, or an ``h`` is not finite and > 0.
+    """
     if "phi_s" not in ds or "h" not in ds:
         raise ValueError("dataset must hold phi_s(phibar, z) and h(phibar)")
     if set(ds["phi_s"].dims) != {"phibar", "z"}:
@@ -120,6 +199,16 @@ RANGE_TOL = 0.05
 def default_spacing(ds: xr.Dataset) -> float:
     """The paper's fit-point spacing (§6): the smallest whole number of d^s larger than the coarse-graining width
     ``attrs["c"]`` (3 d^s for c = 2.4 d^s, 5 d^s for c = 4.8 d^s); without ``c``, Table 1's spacing for R = 3, 6.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles dataset with ``attrs["c"]`` or ``attrs["R"]``.
+
+    Returns
+    -------
+    float
+        The spacing in d^s.
 
     Raises
     ------
@@ -171,7 +260,7 @@ def _residuals(kind: str, x: NDArray, pts: FitPoints, data: NDArray, D0: float) 
 def fit_profiles(
     ds: xr.Dataset,
     flux: str = "cubic",
-    D0: float = 0.04,
+    D0: float = paper.D0,
     spacing: float | None = None,
     x0: dict[str, float] | None = None,
     bootstrap: int = 0,
@@ -183,6 +272,36 @@ def fit_profiles(
     spacing (:func:`default_spacing`), ``attrs["c"]`` or ``attrs["R"]`` (3 d^s at R = 3, 5 d^s at R = 6, as
     in §6).  Data that cannot determine the flux (phi^s outside [0, 1], every profile flat) give a result with
     ``success`` False and the reason in ``message``, without fitting.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The profiles to fit, all of one size ratio.
+    flux : {"cubic", "quintic", "quadratic"}
+        The flux form.
+    D0 : float
+        Dimensionless diffusivity of the model, > 0 (default :data:`bidiseg.paper.D0`).
+    spacing : float, optional
+        Fit-point spacing in d^s (default :func:`default_spacing`).
+    x0 : dict, optional
+        Starting values of some parameters, by name.
+    bootstrap : int
+        Residual-bootstrap replicates (0: none).
+    seed : int
+        Seed of the bootstrap's random generator.
+
+    Returns
+    -------
+    FitResult
+        Parameters, standard errors, residuals and the points fitted.
+
+    Raises
+    ------
+    ValueError
+        An unknown flux, D0 or spacing not finite and > 0, or no fit points.
+    RuntimeError
+        If no admissible parameters are found, least squares does not converge, or the parameters are not
+        identifiable (a flat direction of the cost).
     """
     if flux not in PARAM_NAMES:
         raise ValueError(f"flux must be one of {sorted(PARAM_NAMES)}, got {flux!r}")
@@ -296,13 +415,33 @@ def _bootstrap(kind, x, pts, data, resid, D0, B, seed) -> dict[str, tuple[float,
     return {k: (float(a), float(b)) for k, a, b in zip(PARAM_NAMES[kind], lo, hi)}
 
 
-def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz: float = 1.0) -> NDArray[np.float64]:
+def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = paper.D0, dz: float = 1.0
+                 ) -> NDArray[np.float64]:
     """The flux read off a steady profile, (6.1): ``f = -D0 (h - z) dphi/dz``, with the centred
     difference (6.2) of step ``dz`` (d^s in the paper), interpolating phi at z +- dz.  NaN where z +- dz
     leaves the data.
 
     ``z`` must be increasing and the data (finite ``phi_s``) must lie at z <= h: above the free surface
-    (h - z) changes sign and (6.1) has no meaning.  NaN in ``phi_s`` is no data (e.g. the grid above h)."""
+    (h - z) changes sign and (6.1) has no meaning.  NaN in ``phi_s`` is no data (e.g. the grid above h).
+
+    Parameters
+    ----------
+    z : array_like
+        Strictly increasing heights.
+    phi_s : array_like
+        The steady profile at ``z`` (NaN: no data).
+    h : float
+        Flow depth, > 0.
+    D0 : float
+        Dimensionless diffusivity, > 0 (default :data:`bidiseg.paper.D0`).
+    dz : float
+        Step of the centred difference, > 0.
+
+    Returns
+    -------
+    ndarray
+        ``f`` at each ``z``.
+    """
     z = np.asarray(z, dtype=float)
     phi_s = np.asarray(phi_s, dtype=float)
     if z.shape != phi_s.shape or z.ndim != 1:
@@ -325,9 +464,24 @@ def extract_flux(z: ArrayLike, phi_s: ArrayLike, h: float, D0: float = 0.04, dz:
     return -D0 * (h - z) * (up - dn) / (2.0 * dz)
 
 
-def model_on(ds: xr.Dataset, flux: Flux, D0: float = 0.04) -> NDArray[np.float64]:
+def model_on(ds: xr.Dataset, flux: Flux, D0: float = paper.D0) -> NDArray[np.float64]:
     """The steady model (5.15) for every phibar of ``ds`` on its z grid and h, NaN where ``ds`` has no data:
-    the curves of figures 14, 15 and 17."""
+    the curves of figures 14, 15 and 17.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Profiles ``phi_s(phibar, z)`` and ``h(phibar)``.
+    flux : Flux
+        The flux function.
+    D0 : float
+        Dimensionless diffusivity (default :data:`bidiseg.paper.D0`).
+
+    Returns
+    -------
+    ndarray
+        The model, shape ``(phibar, z)`` like ``ds.phi_s``.
+    """
     phi = ds["phi_s"].transpose("phibar", "z").values
     z = ds["z"].values
     out = np.full(phi.shape, np.nan)
@@ -338,14 +492,45 @@ def model_on(ds: xr.Dataset, flux: Flux, D0: float = 0.04) -> NDArray[np.float64
 
 
 def rms(a: NDArray, b: NDArray) -> float:
-    """Root-mean-square difference over the points where both are finite."""
+    """Root-mean-square difference over the points where both are finite.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        Arrays of one shape.
+
+    Returns
+    -------
+    float
+        ``sqrt(mean((a - b)^2))`` over the finite pairs.
+    """
     ok = np.isfinite(a) & np.isfinite(b)
     return float(np.sqrt(np.mean((a[ok] - b[ok]) ** 2)))
 
 
 def surface_mismatch(model: NDArray, ds: xr.Dataset, tol: float = 0.25) -> dict[float, tuple[float, float]]:
     """The runs whose free-surface composition (the highest point with data) the model misses by ``tol`` or
-    more: phibar -> (model, DEM) surface phi^s (figures 14, 15, 17; figure 15f is the paper's own case)."""
+    more (figures 14, 15, 17; figure 15f is the paper's own case).
+
+    Parameters
+    ----------
+    model : ndarray
+        The model on the profiles' grid (:func:`model_on`).
+    ds : xarray.Dataset
+        The DEM profiles.
+    tol : float
+        Smallest miss that counts.
+
+    Returns
+    -------
+    dict
+        phibar -> (model, DEM) surface phi^s of each run missed.
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ, or a run has no height where both are defined.
+    """
     dem = ds["phi_s"].transpose("phibar", "z").values
     if model.shape != dem.shape:
         raise ValueError(f"model shape {model.shape} does not match the profiles' {dem.shape}")

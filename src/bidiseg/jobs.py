@@ -23,6 +23,11 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+__all__ = ["Job", "time_limit", "format_time", "missing_scenes", "bidiseg_command", "workdir", "scene_job",
+           "archive_job", "headers", "job_script", "submit_script", "emit", "SCHEDULERS", "TIME_MARGIN",
+           "PARALLEL_EFFICIENCY", "STARTUP_SECONDS", "ARCHIVE_SECONDS"]
+
+#: the batch systems scripts are written for
 SCHEDULERS = ("slurm", "pbs", "sh")
 
 #: the time limit is this many times the plan's estimate: graph.THROUGHPUT was measured alone on one core, and the
@@ -71,14 +76,36 @@ def time_limit(core_seconds: float, ranks: int = 1, threads: int = 1) -> float:
 
 
 def format_time(seconds: float) -> str:
-    """``HH:MM:SS`` (hours may exceed 24), as both sbatch ``--time`` and PBS ``walltime`` accept."""
+    """``HH:MM:SS`` (hours may exceed 24), as both sbatch ``--time`` and PBS ``walltime`` accept.
+
+    Parameters
+    ----------
+    seconds : float
+        A duration, rounded up to whole seconds.
+
+    Returns
+    -------
+    str
+        The duration as ``HH:MM:SS``.
+    """
     s = int(math.ceil(seconds))
     return f"{s // 3600:02d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
 def missing_scenes(items: list) -> dict[str, tuple[object, float]]:
     """Scene name -> (scene, one-core estimate) of every scene a plan still has to run, each once, in plan order
-    (several datasets can share a run)."""
+    (several datasets can share a run).
+
+    Parameters
+    ----------
+    items : list
+        The plan's items (:func:`bidiseg.graph.plan`).
+
+    Returns
+    -------
+    dict
+        Scene name -> (scene, one-core seconds).
+    """
     out: dict[str, tuple[object, float]] = {}
     for it in items:
         for sc in it.scenes_missing:
@@ -87,14 +114,26 @@ def missing_scenes(items: list) -> dict[str, tuple[object, float]]:
 
 
 def bidiseg_command() -> list[str]:
-    """How the scripts call bidiseg: the console script beside this interpreter, else ``python -m bidiseg.cli``."""
+    """How the scripts call bidiseg: the console script beside this interpreter, else ``python -m bidiseg.cli``.
+
+    Returns
+    -------
+    list of str
+        The command's words.
+    """
     script = Path(sys.executable).parent / "bidiseg"
     return [str(script)] if script.exists() else [sys.executable, "-m", "bidiseg.cli"]
 
 
 def workdir() -> Path:
     """The directory the scripts ``cd`` to: the source checkout this package runs from (the directory holding
-    its ``pyproject.toml``), else the current directory."""
+    its ``pyproject.toml``), else the current directory.
+
+    Returns
+    -------
+    Path
+        An absolute directory.
+    """
     checkout = Path(__file__).resolve().parents[2]
     return checkout if (checkout / "pyproject.toml").exists() else Path.cwd().resolve()
 
@@ -105,7 +144,28 @@ def _stem(name: str) -> str:
 
 def scene_job(scene_name: str, core_seconds: float, tier: str, runs: Path, ranks: int, threads: int,
               launcher: str | None) -> Job:
-    """The job that runs one scene: ``bidiseg regenerate SCENE --tier T --root RUNS --ranks R --threads N``."""
+    """The job that runs one scene: ``bidiseg regenerate SCENE --tier T --root RUNS --ranks R --threads N``.
+
+    Parameters
+    ----------
+    scene_name : str
+        The scene.
+    core_seconds : float
+        Its one-core cost estimate (gives the time limit, :func:`time_limit`).
+    tier : str
+        Fidelity tier.
+    runs : Path
+        Directory of the run directories.
+    ranks, threads : int
+        MPI ranks and OpenMP threads per rank.
+    launcher : str or None
+        Launcher template passed to ``bidiseg regenerate --launcher``.
+
+    Returns
+    -------
+    Job
+        The scene's job.
+    """
     cmd = [*bidiseg_command(), "regenerate", scene_name, "--tier", tier, "--root", str(runs),
            "--ranks", str(ranks), "--threads", str(threads), "--quiet"]
     if launcher is not None:
@@ -121,7 +181,22 @@ def scene_job(scene_name: str, core_seconds: float, tier: str, runs: Path, ranks
 
 
 def archive_job(figs: list[str], tier: str, runs: Path) -> Job:
-    """The job that stores every finished run into the archive (``bidiseg archive``), then prints the plan."""
+    """The job that stores every finished run into the archive (``bidiseg archive``), then prints the plan.
+
+    Parameters
+    ----------
+    figs : list of str
+        Book pages built.
+    tier : str
+        Fidelity tier.
+    runs : Path
+        Directory of the run directories.
+
+    Returns
+    -------
+    Job
+        The archive job.
+    """
     bid = bidiseg_command()
     comment = [f"Store every finished run under {runs} into the archive (tier {tier}), after the scene jobs;",
                f"then `bidiseg plan {' '.join(figs)}` says what is present and what is still missing."]
@@ -131,7 +206,22 @@ def archive_job(figs: list[str], tier: str, runs: Path) -> Job:
 
 
 def headers(job: Job, scheduler: str, log_dir: Path) -> list[str]:
-    """The scheduler's directives for ``job`` (none for ``sh``)."""
+    """The scheduler's directives for ``job`` (none for ``sh``).
+
+    Parameters
+    ----------
+    job : Job
+        The job.
+    scheduler : {"slurm", "pbs", "sh"}
+        The batch system.
+    log_dir : Path
+        Where the scheduler writes the job's output.
+
+    Returns
+    -------
+    list of str
+        ``#SBATCH`` or ``#PBS`` lines.
+    """
     if scheduler == "slurm":
         return [f"#SBATCH --job-name={job.name}", f"#SBATCH --ntasks={job.ranks}",
                 f"#SBATCH --cpus-per-task={job.threads}", f"#SBATCH --time={format_time(job.seconds)}",
@@ -144,7 +234,26 @@ def headers(job: Job, scheduler: str, log_dir: Path) -> list[str]:
 
 
 def job_script(job: Job, scheduler: str, log_dir: Path, cwd: Path, archive_root: Path) -> str:
-    """The text of one batch script: headers, what it does, ``cd`` to the checkout, then the command."""
+    """The text of one batch script: headers, what it does, ``cd`` to the checkout, then the command.
+
+    Parameters
+    ----------
+    job : Job
+        The job.
+    scheduler : {"slurm", "pbs", "sh"}
+        The batch system.
+    log_dir : Path
+        Where the scheduler writes the job's output.
+    cwd : Path
+        The directory the script changes to.
+    archive_root : Path
+        The data archive, exported as ``BIDISEG_ARCHIVE``.
+
+    Returns
+    -------
+    str
+        The script.
+    """
     lines = ["#!/bin/bash", *headers(job, scheduler, log_dir), "#", *("# " + c for c in job.comment),
              "set -euo pipefail", f"cd {shlex.quote(str(cwd))}",
              f"export BIDISEG_ARCHIVE={shlex.quote(str(archive_root))}", *map(shlex.join, job.commands)]
@@ -152,7 +261,24 @@ def job_script(job: Job, scheduler: str, log_dir: Path, cwd: Path, archive_root:
 
 
 def submit_script(scheduler: str, scene_jobs: list[Job], archive: Job, what: str) -> str:
-    """``submit.sh``: submit every scene job, then the archive job once all of them have succeeded."""
+    """``submit.sh``: submit every scene job, then the archive job once all of them have succeeded.
+
+    Parameters
+    ----------
+    scheduler : {"slurm", "pbs", "sh"}
+        The batch system.
+    scene_jobs : list of Job
+        The scene jobs.
+    archive : Job
+        The archive job, run after them.
+    what : str
+        The command the scripts stand for (a comment).
+
+    Returns
+    -------
+    str
+        The script.
+    """
     lines = ["#!/bin/bash", f"# Submit the jobs of `{what}`: {len(scene_jobs)} scene job(s), then the archive step.",
              "set -euo pipefail", 'cd "$(dirname "$0")"']
     ids = [f"$j{i}" for i in range(1, len(scene_jobs) + 1)]

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import paper
+
 __all__ = [
     "Flux",
     "QuadraticFlux",
@@ -51,7 +53,19 @@ def _finite(name: str, value: float) -> float:
 class Flux:
     """A polynomial flux ``f(phi) = K * prod_k (phi - roots[k])`` with roots 0 and 1 among ``roots``.
 
-    Subclasses give the paper's forms; ``params`` keeps the paper's parameter names.
+    Subclasses give the paper's forms (:class:`QuadraticFlux`, :class:`CubicFlux` 5.13, :class:`QuinticFlux` 5.14);
+    ``params`` keeps the paper's parameter names.  Calling a flux evaluates ``f(phi)`` elementwise.
+
+    Attributes
+    ----------
+    K : float
+        Leading factor of the factored form.
+    roots : ndarray of complex
+        Every root of ``f``, including 0 and 1 (complex pairs for the quintic's quadratic factor).
+    params : dict
+        The paper's parameters, e.g. ``{"A": 0.310, "phi_n": 0.597}``.
+    name : str
+        ``"quadratic"``, ``"cubic"`` or ``"quintic"``.
     """
 
     K: float
@@ -60,6 +74,7 @@ class Flux:
     name: str = "flux"
 
     def __call__(self, phi: ArrayLike) -> NDArray[np.float64]:
+        """f(phi), elementwise, shaped like ``phi``."""
         phi = np.asarray(phi, dtype=float)
         out = np.full(phi.shape, self.K, dtype=complex)
         for r in self.roots:
@@ -116,7 +131,13 @@ def _check_phi_n(name: str, phi_n: float) -> float:
 
 
 class QuadraticFlux(Flux):
-    """The symmetric flux of Dolgunin & Ukolov (eq 4.6 form): ``f = A phi (1 - phi)``."""
+    """The symmetric flux of Dolgunin & Ukolov (eq 4.6 form): ``f = A phi (1 - phi)``.
+
+    Parameters
+    ----------
+    A : float
+        Segregation strength, finite and > 0.
+    """
 
     def __init__(self, A: float):
         A = _finite_positive("A", A)
@@ -124,7 +145,16 @@ class QuadraticFlux(Flux):
 
 
 class CubicFlux(Flux):
-    """The bidirectional cubic flux (eq 5.13): ``f3 = A phi (1 - phi) (phi_n - phi)``."""
+    """The bidirectional cubic flux (eq 5.13): ``f3 = A phi (1 - phi) (phi_n - phi)``.
+
+    Parameters
+    ----------
+    A : float
+        Segregation strength, finite and > 0 (Table 1: 0.132 at R = 3, 0.310 at R = 6).
+    phi_n : float
+        Neutral concentration where segregation reverses, finite and > 0; ``phi_n >= 1`` gives no reversal in
+        (0, 1) (Table 1: 1.28 at R = 3, 0.597 at R = 6).
+    """
 
     def __init__(self, A: float, phi_n: float):
         A = _finite_positive("A", A)
@@ -135,6 +165,7 @@ class CubicFlux(Flux):
 
     @property
     def neutral(self) -> float:
+        """phi_n, the neutral concentration."""
         return self.params["phi_n"]
 
 
@@ -155,7 +186,17 @@ def _quadratic_roots(a: float, b: float, c: float) -> NDArray[np.complex128]:
 
 
 class QuinticFlux(Flux):
-    """The quintic flux (eq 5.14): ``f5 = B1 phi (1 - phi) (B2 - phi) (1 + B3 phi + B4 phi^2)``."""
+    """The quintic flux (eq 5.14): ``f5 = B1 phi (1 - phi) (B2 - phi) (1 + B3 phi + B4 phi^2)``.
+
+    Parameters
+    ----------
+    B1 : float
+        Segregation strength, finite and > 0.
+    B2 : float
+        Neutral concentration (the cubic's phi_n), finite and > 0.
+    B3, B4 : float
+        Coefficients of the quadratic factor ``1 + B3 phi + B4 phi^2``, finite (its roots may be complex).
+    """
 
     def __init__(self, B1: float, B2: float, B3: float, B4: float):
         B1 = _finite_positive("B1", B1)
@@ -177,11 +218,30 @@ class QuinticFlux(Flux):
 
     @property
     def neutral(self) -> float:
+        """B2, the neutral concentration."""
         return self.params["B2"]
 
 
 def flux_from_params(kind: str, params: dict[str, float]) -> Flux:
-    """Build a flux from its name (``"quadratic"``, ``"cubic"``, ``"quintic"``) and paper-named parameters."""
+    """Build a flux from its name and the paper's parameters.
+
+    Parameters
+    ----------
+    kind : {"quadratic", "cubic", "quintic"}
+        The flux form: (4.6), (5.13) or (5.14).
+    params : dict
+        Its parameters by the paper's names: ``A``; ``A, phi_n``; ``B1, B2, B3, B4``.
+
+    Returns
+    -------
+    Flux
+        A :class:`QuadraticFlux`, :class:`CubicFlux` or :class:`QuinticFlux`.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``, or a parameter out of range (e.g. ``A <= 0``).
+    """
     kinds = {"quadratic": QuadraticFlux, "cubic": CubicFlux, "quintic": QuinticFlux}
     if kind not in kinds:
         raise ValueError(f"flux must be one of {sorted(kinds)}, got {kind!r}")
@@ -196,12 +256,37 @@ def w_seg_small(F: Flux, phi: ArrayLike) -> NDArray[np.float64]:
 
     ``F`` is the small-particle flux itself (e.g. ``q phi (1-phi)(phi_n - phi)`` with q < 0, figure 13);
     the root at 0 is divided out exactly, so the small-intruder limit phi -> 0+ is finite.
+
+    Parameters
+    ----------
+    F : Flux
+        The small-particle flux ``F^s`` as a function of phi^s.
+    phi : array_like
+        Small-particle concentration(s) phi^s in [0, 1].
+
+    Returns
+    -------
+    ndarray
+        ``w^s_seg``, shaped like ``phi``.
     """
     return F.over_phi(phi)
 
 
 def w_seg_large(F: Flux, phi: ArrayLike) -> NDArray[np.float64]:
-    """Large-particle segregation velocity (5.6): ``w^l_seg = -F^s / (1 - phi^s)``, exact at phi -> 1-."""
+    """Large-particle segregation velocity (5.6): ``w^l_seg = -F^s / (1 - phi^s)``, exact at phi -> 1-.
+
+    Parameters
+    ----------
+    F : Flux
+        The small-particle flux ``F^s`` as a function of phi^s.
+    phi : array_like
+        Small-particle concentration(s) phi^s in [0, 1].
+
+    Returns
+    -------
+    ndarray
+        ``w^l_seg``, shaped like ``phi``.
+    """
     return -F.over_one_minus_phi(phi)
 
 
@@ -209,15 +294,45 @@ def w_seg_large(F: Flux, phi: ArrayLike) -> NDArray[np.float64]:
 
 
 def mean_diameter(phi_s: ArrayLike, d_s: float = 1.0, d_l: float = 2.0) -> NDArray[np.float64]:
-    """Volume-weighted mean diameter (5.9): ``dbar = phi^s d^s + phi^l d^l``."""
+    """Volume-weighted mean diameter (5.9): ``dbar = phi^s d^s + phi^l d^l``.
+
+    Parameters
+    ----------
+    phi_s : array_like
+        Small-particle concentration phi^s (``phi^l = 1 - phi^s``).
+    d_s, d_l : float
+        Small and large diameters (``d_l / d_s = R``).
+
+    Returns
+    -------
+    ndarray
+        ``dbar``, shaped like ``phi_s``.
+    """
     phi_s = np.asarray(phi_s, dtype=float)
     return phi_s * d_s + (1.0 - phi_s) * d_l
 
 
 def diffusivity(
-    phi_s: ArrayLike, gammadot: ArrayLike, d_s: float = 1.0, d_l: float = 2.0, D0: float = 0.04
+    phi_s: ArrayLike, gammadot: ArrayLike, d_s: float = 1.0, d_l: float = 2.0, D0: float = paper.D0
 ) -> NDArray[np.float64]:
-    """Binary diffusion coefficient (5.10): ``D = D0 gammadot dbar^2``."""
+    """Binary diffusion coefficient (5.10): ``D = D0 gammadot dbar^2``.
+
+    Parameters
+    ----------
+    phi_s : array_like
+        Small-particle concentration phi^s.
+    gammadot : array_like
+        Shear rate, broadcast against ``phi_s``.
+    d_s, d_l : float
+        Small and large diameters.
+    D0 : float
+        Dimensionless diffusivity, > 0 (default :data:`bidiseg.paper.D0`).
+
+    Returns
+    -------
+    ndarray
+        ``D``, the broadcast shape of ``phi_s`` and ``gammadot``.
+    """
     _finite_positive("D0", D0)
     return D0 * np.asarray(gammadot, dtype=float) * mean_diameter(phi_s, d_s, d_l) ** 2
 
@@ -225,7 +340,26 @@ def diffusivity(
 def hydrostatic_pressure(
     z: ArrayLike, h: float, theta_deg: float, Phi: float = 0.6, rho: float = 1.0, g: float = 1.0
 ) -> NDArray[np.float64]:
-    """Hydrostatic pressure (5.12): ``p = rho_* Phi g cos(theta) (h - z)``."""
+    """Hydrostatic pressure (5.12): ``p = rho_* Phi g cos(theta) (h - z)``.
+
+    Parameters
+    ----------
+    z : array_like
+        Height above the base.
+    h : float
+        Flow depth (free-surface height), > 0.
+    theta_deg : float
+        Slope angle in degrees.
+    Phi : float
+        Solids volume fraction.
+    rho, g : float
+        Intrinsic grain density rho_* and gravity.
+
+    Returns
+    -------
+    ndarray
+        ``p``, shaped like ``z``.
+    """
     _finite_positive("h", h)
     return rho * Phi * g * np.cos(np.deg2rad(theta_deg)) * (h - np.asarray(z, dtype=float))
 
@@ -243,6 +377,26 @@ def segregation_flux(
 
     ``F^s = gammadot dbar^2 (dp/dz)/p f(phi) = -gammadot dbar^2 f(phi) / (h - z)``; the prefactors
     rho_* Phi g cos(theta) cancel in (dp/dz)/p.  Diverges as 1/(h - z) at the free surface.
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function ``f(phi)`` (5.13, 5.14).
+    phi_s : array_like
+        Small-particle concentration phi^s at the heights ``z``.
+    z : array_like
+        Heights, below ``h``.
+    h : float
+        Flow depth, > 0.
+    gammadot : array_like
+        Shear rate at ``z``.
+    d_s, d_l : float
+        Small and large diameters.
+
+    Returns
+    -------
+    ndarray
+        ``F^s``, the broadcast shape of the inputs.
     """
     _finite_positive("h", h)
     phi_s = np.asarray(phi_s, dtype=float)

@@ -11,11 +11,29 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import paper
+
 __all__ = ["column", "largest_rise", "snapshot_column", "surface_phase"]
 
 
 def column(phi_s: ArrayLike) -> np.ndarray:
-    """The finite part of a profile (from the base offset up to the free surface), base first."""
+    """The finite part of a profile (from the base offset up to the free surface), base first.
+
+    Parameters
+    ----------
+    phi_s : array_like
+        A 1-D phi^s profile, NaN where there is no material.
+
+    Returns
+    -------
+    ndarray
+        Its finite values, base first.
+
+    Raises
+    ------
+    ValueError
+        If the profile is not 1-D or has fewer than two finite values.
+    """
     p = np.asarray(phi_s, dtype=float)
     if p.ndim != 1:
         raise ValueError("a phi_s column must be 1-D")
@@ -26,13 +44,39 @@ def column(phi_s: ArrayLike) -> np.ndarray:
 
 
 def largest_rise(phi_s: ArrayLike) -> float:
-    """The largest increase of phi^s going up, max_j (p_j - min_{i <= j} p_i); 0 for a non-increasing column."""
+    """The largest increase of phi^s going up, ``max_j (p_j - min_{i <= j} p_i)``; 0 for a non-increasing column.
+
+    Parameters
+    ----------
+    phi_s : array_like
+        A 1-D phi^s profile, base first.
+
+    Returns
+    -------
+    float
+        The largest rise.
+    """
     p = column(phi_s)
     return float(np.max(p - np.minimum.accumulate(p)))
 
 
 def surface_phase(phi_s: ArrayLike, margin: float = 0.1, pure: float = 0.02) -> str:
-    """``"large"``, ``"small"`` or ``"neither"``: the species at the free surface of a steady column (§2.3)."""
+    """``"large"``, ``"small"`` or ``"neither"``: the species at the free surface of a steady column (§2.3).
+
+    Parameters
+    ----------
+    phi_s : array_like
+        A 1-D phi^s profile, base first.
+    margin : float
+        How far the top value must lie below (above) the base value.
+    pure : float
+        A top value within this of 0 (1) is a pure large (small) surface.
+
+    Returns
+    -------
+    str
+        The surface phase.
+    """
     p = column(phi_s)
     base, top = p[0], p[-1]
     if top <= pure or top < base - margin:
@@ -44,12 +88,28 @@ def surface_phase(phi_s: ArrayLike, margin: float = 0.1, pure: float = 0.02) -> 
 
 def snapshot_column(snap, frame: int = -1, dz: float = 0.1) -> np.ndarray:
     """phi^s(z) of one frame of a ``snapshots`` dataset, coarse-grained as the steady profiles (Appendix B:
-    c = 0.8 d^l, from 1.5 d^l above the base up to where Phi falls below 0.1)."""
+    c = 0.8 d^l, from 1.5 d^l above the base up to where Phi falls below 0.1).
+
+    Parameters
+    ----------
+    snap : xarray.Dataset
+        A ``snapshots`` dataset.
+    frame : int
+        Which frame.
+    dz : float
+        Grid spacing in d^s.
+
+    Returns
+    -------
+    ndarray
+        phi^s, base first.
+    """
     from . import coarse
 
     s = snap.isel(frame=frame)
     R = float(snap.attrs["R"])
     z = np.arange(0.0, float(s.z.max()) + 3 * R, dz)
-    p = coarse.profile_1d(s.z.values, s.d.values, s.species.values, snap.attrs["Lx"], snap.attrs["Ly"], z, 0.8 * R)
+    p = coarse.profile_1d(s.z.values, s.d.values, s.species.values, snap.attrs["Lx"], snap.attrs["Ly"], z,
+                          paper.c_broad(R))
     h = coarse.free_surface(z, p.Phi, 0.1)
     return p.phi_s[(z >= 1.5 * R) & (z <= h)]

@@ -22,14 +22,31 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["RDF", "compute", "contact_value", "pair_distances", "wrap"]
+__all__ = ["RDF", "compute", "contact_value", "pair_distances", "wrap", "MAX_BINS"]
 
-MAX_BINS = 1_000_000  # the most r bins compute() accepts (r_max / dr)
+#: the most r bins :func:`compute` accepts (r_max / dr)
+MAX_BINS = 1_000_000
 _BLOCK = 4_000_000  # values per block of the slab's per-particle shell fractions (bounds their memory)
 
 
 @dataclass
 class RDF:
+    """A radial distribution function g(r) (3.1), from :func:`compute`.
+
+    Attributes
+    ----------
+    r : ndarray
+        Bin centres.
+    edges : ndarray
+        Bin edges.
+    g : ndarray
+        g(r) per bin.
+    counts : ndarray
+        Ordered pair counts per bin, summed over frames.
+    n_frames : int
+        Frames averaged.
+    """
+
     r: NDArray  # bin centres
     edges: NDArray
     g: NDArray
@@ -62,7 +79,20 @@ def _cell(box: dict) -> tuple[NDArray, NDArray]:
 
 def wrap(pos: ArrayLike, box: dict) -> NDArray:
     """Map positions into the (possibly tilted) periodic cell: LAMMPS dumps hold atoms slightly outside it
-    between re-neighbourings.  Non-periodic axes are left alone."""
+    between re-neighbourings.  Non-periodic axes are left alone.
+
+    Parameters
+    ----------
+    pos : array_like
+        Positions, shape (N, 3).
+    box : dict
+        ``Lx, Ly, Lz``, optional tilts ``xy, xz, yz``, origin ``xlo, ylo, zlo`` and ``periodic`` (three bools).
+
+    Returns
+    -------
+    ndarray
+        The wrapped positions, shape (N, 3).
+    """
     pos = np.asarray(pos, dtype=float)
     H, origin = _cell(box)
     frac = (pos - origin) @ np.linalg.inv(H)
@@ -116,7 +146,22 @@ def pair_distances(pos: ArrayLike, box: dict, r_max: float) -> tuple[NDArray, ND
     """(distances, weights) of the ordered pairs i != j closer than r_max, nearest images included.
 
     Each returned distance stands for ``weight`` ordered pairs (2 for a pair found once as i < j, 1 for a
-    particle-image pair, which is found once from each end)."""
+    particle-image pair, which is found once from each end).
+
+    Parameters
+    ----------
+    pos : array_like
+        Positions inside the box, shape (N, 3).
+    box : dict
+        The (possibly tilted) cell, as for :func:`wrap`.
+    r_max : float
+        Largest distance, at most half the smallest periodic width.
+
+    Returns
+    -------
+    tuple of ndarray
+        (distances, weights).
+    """
     pos = _check(pos, box, r_max)
     tree = cKDTree(pos)
     inner = tree.query_pairs(r_max, output_type="ndarray")
@@ -202,7 +247,28 @@ def compute(
     Raises ValueError for: no frames; a list of boxes not one per frame; a box length Lx, Ly or Lz not finite
     and > 0; r_max or dr not finite and > 0, dr > r_max, more than MAX_BINS bins, or r_max above half a
     periodic width; a slab whose z range does not hold every particle; a frame of fewer than two particles or
-    with particles outside its box."""
+    with particles outside its box.
+
+    Parameters
+    ----------
+    frames : array_like or list
+        One (N, 3) array of positions, an (F, N, 3) array, or a list of (N_f, 3) arrays.
+    box : dict or list of dict
+        One box for all frames or one per frame, as for :func:`wrap`.
+    r_max : float
+        Largest r.
+    dr : float
+        Bin width.
+    shell : {"paper", "exact"}
+        Shell volume ``4 pi r^2 dr`` at the bin centre (3.1) or the exact ``4/3 pi (r2^3 - r1^3)``.
+    slab : tuple of float, optional
+        ``(z_lo, z_hi)``: the chute's normalisation, periodic in x and y only.
+
+    Returns
+    -------
+    RDF
+        g(r) averaged over the frames.
+    """
     if shell not in ("paper", "exact"):
         raise ValueError("shell must be 'paper' or 'exact'")
     edges = _bins(r_max, dr)
@@ -243,7 +309,27 @@ def compute(
 
 def contact_value(r: ArrayLike, g: ArrayLike, d_l: float, below: float = 0.1, above: float = 0.3) -> float:
     """Mean g(r) over d^l - ``below`` < r < d^l + ``above`` (in d^s): how many large pairs touch (figures 9, 10;
-    the paper's peak at r = d^l)."""
+    the paper's peak at r = d^l).
+
+    Parameters
+    ----------
+    r, g : array_like
+        Bin centres and g(r).
+    d_l : float
+        Large diameter, in the units of r.
+    below, above : float
+        The window around d^l.
+
+    Returns
+    -------
+    float
+        The mean g in the window.
+
+    Raises
+    ------
+    ValueError
+        If r and g differ in shape or no bin lies in the window.
+    """
     r, g = np.asarray(r, dtype=float), np.asarray(g, dtype=float)
     window = (r > d_l - below) & (r < d_l + above)
     if r.shape != g.shape or not window.any():

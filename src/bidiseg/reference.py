@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import mpmath as mp
 
+from . import paper
+
+__all__ = ["poly_coeffs", "Reference"]
+
 
 def _mul(a, b):
     out = [mp.mpf(0)] * (len(a) + len(b) - 1)
@@ -21,7 +25,20 @@ def _mul(a, b):
 
 
 def poly_coeffs(kind: str, p: dict) -> list:
-    """Coefficients (lowest power first) of f(phi) written out from the paper's formulas (4.6, 5.13, 5.14)."""
+    """Coefficients of f(phi) written out from the paper's formulas (4.6, 5.13, 5.14), in mpmath.
+
+    Parameters
+    ----------
+    kind : {"quadratic", "cubic", "quintic"}
+        The flux form.
+    p : dict
+        Its parameters by the paper's names.
+
+    Returns
+    -------
+    list of mpmath.mpf
+        The coefficients, lowest power first, trailing zeros dropped.
+    """
     base = _mul([mp.mpf(0), mp.mpf(1)], [mp.mpf(1), mp.mpf(-1)])  # phi (1 - phi), lowest first
     if kind == "quadratic":
         c = [mp.mpf(p["A"]) * v for v in base]
@@ -38,7 +55,21 @@ def poly_coeffs(kind: str, p: dict) -> list:
 
 
 class Reference:
-    def __init__(self, kind: str, params: dict, D0: float = 0.04, dps: int = 40):
+    """The steady profile of one flux at ``dps`` decimal digits, for checking :mod:`bidiseg.steady`.
+
+    Parameters
+    ----------
+    kind : {"quadratic", "cubic", "quintic"}
+        The flux form.
+    params : dict
+        Its parameters by the paper's names.
+    D0 : float
+        Dimensionless diffusivity (default :data:`bidiseg.paper.D0`).
+    dps : int
+        Working precision in decimal digits.
+    """
+
+    def __init__(self, kind: str, params: dict, D0: float = paper.D0, dps: int = 40):
         self.dps = dps
         with mp.workdps(dps):
             self.coeffs = poly_coeffs(kind, params)
@@ -54,6 +85,7 @@ class Reference:
             self.D0 = mp.mpf(D0)
 
     def f(self, phi):
+        """f(phi) from the expanded polynomial."""
         return mp.polyval(self.coeffs, phi, asc=True)
 
     def logE(self, phi):
@@ -68,6 +100,7 @@ class Reference:
         return 1 - mp.exp(self.logE(phi) - self.logE(phib))
 
     def interval(self, phibar):
+        """(surface root, base root) of the profile with mean ``phibar``: the roots of f around it."""
         tiny = mp.mpf(10) ** (-self.dps // 2)
         real = sorted({mp.re(r) for r in self.roots if abs(mp.im(r)) < tiny} | {mp.mpf(0), mp.mpf(1)})
         real = [r for r in real if 0 <= r <= 1]

@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_bvp, solve_ivp
 from scipy.optimize import brentq
 
+from . import paper
 from .model import Flux
 from .steady import Solver, check_inputs
 
@@ -26,11 +27,33 @@ def _rhs(f: Flux, h: float, D0: float):
 
 
 def shooting_profile(
-    f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = 0.04, rtol: float = 1e-8, eps: float = 1e-6
+    f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = paper.D0, rtol: float = 1e-8, eps: float = 1e-6
 ) -> NDArray[np.float64]:
     """Shooting (4.13)-(4.15): RK45 for (phi, psi) from z = 0 to h(1 - eps), brentq on phi(0) so psi(h) = phibar.
 
     Values above h(1 - eps) are the last integrated value (the method cannot reach the surface).
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function.
+    phibar : float
+        Depth-mean concentration (4.11), in (0, 1).
+    z : array_like
+        Heights in [0, h].
+    h : float
+        Flow depth, > 0.
+    D0 : float
+        Dimensionless diffusivity (default :data:`bidiseg.paper.D0`).
+    rtol : float
+        Relative tolerance of RK45.
+    eps : float
+        Where the integration stops, ``z = h (1 - eps)``.
+
+    Returns
+    -------
+    ndarray
+        phi^s shaped like ``z``.
     """
     phibar, h, D0 = check_inputs(phibar, h, D0)
     z = np.asarray(z, dtype=float)
@@ -60,12 +83,39 @@ def shooting_profile(
 
 
 def bvp_profile(
-    f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = 0.04, tol: float = 1e-6, eps: float = 1e-8
+    f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = paper.D0, tol: float = 1e-6, eps: float = 1e-8
 ) -> NDArray[np.float64]:
     """scipy.integrate.solve_bvp on (4.12) + (4.14), posed in s = -ln(1 - z/h) on [0, -ln eps].
 
     Posed in z, solve_bvp fails here with a singular Jacobian (the 1/(h - z) singularity); in s the
     problem is autonomous, d phi/ds = -f/D0, d psi/ds = phi e^{-s}, psi(0) = 0, psi(S) + eps phi(S) = phibar.
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function.
+    phibar : float
+        Depth-mean concentration (4.11), in (0, 1).
+    z : array_like
+        Heights in [0, h].
+    h : float
+        Flow depth, > 0.
+    D0 : float
+        Dimensionless diffusivity (default :data:`bidiseg.paper.D0`).
+    tol : float
+        solve_bvp's tolerance.
+    eps : float
+        Where the domain stops, ``z = h (1 - eps)``.
+
+    Returns
+    -------
+    ndarray
+        phi^s shaped like ``z``.
+
+    Raises
+    ------
+    RuntimeError
+        If solve_bvp does not converge.
     """
     phibar, h, D0 = check_inputs(phibar, h, D0)
     z = np.asarray(z, dtype=float)

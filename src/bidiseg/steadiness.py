@@ -18,13 +18,32 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+__all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
+           "series_gate", "K_SIGMA"]
+
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
 
 
 @dataclass(frozen=True)
 class Agreement:
-    """Two time-averaged profiles against their sampling noise (over the z where both are defined)."""
+    """Two time-averaged profiles against their sampling noise (over the z where both are defined).
+
+    Attributes
+    ----------
+    max_abs_diff : float
+        Largest difference of the two means.
+    rms_diff : float
+        Root-mean-square difference of the two means.
+    noise : float
+        Root-mean-square standard error of the difference.
+    chi : float
+        Root-mean-square of the difference over its standard error.
+    n_z : int
+        Heights compared.
+    agree : bool
+        ``chi <= k``.
+    """
 
     max_abs_diff: float  # max_z |mean_a - mean_b|
     rms_diff: float
@@ -35,7 +54,18 @@ class Agreement:
 
 
 def time_average(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard error over axis 0 of ``samples`` (n_samples, n_z); NaN where fewer than 2 samples."""
+    """Mean and standard error over the samples, per height.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Sampled profiles, shape (n_samples >= 2, n_z); NaN where a sample has no value.
+
+    Returns
+    -------
+    tuple of ndarray
+        (mean, standard error), each of length n_z; NaN where fewer than 2 samples are finite.
+    """
     s = np.asarray(samples, float)
     if s.ndim != 2 or s.shape[0] < 2:
         raise ValueError(f"samples must be (n_samples >= 2, n_z), got shape {s.shape}")
@@ -50,7 +80,20 @@ def time_average(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def agreement(samples_a: np.ndarray, samples_b: np.ndarray, k: float = K_SIGMA, floor: float = 1e-3) -> Agreement:
     """Do the time averages of two sets of samples on one z grid agree within their sampling noise?
 
-    ``floor`` bounds each standard error below (a pure-phase region has zero spread), in units of phi^s."""
+    Parameters
+    ----------
+    samples_a, samples_b : ndarray
+        Sampled profiles (n_samples, n_z) of the two runs, on one z grid.
+    k : float
+        Standard errors that count as within the noise.
+    floor : float
+        Lower bound on each standard error (a pure-phase region has zero spread), in units of phi^s.
+
+    Returns
+    -------
+    Agreement
+        The comparison.
+    """
     ma, sa = time_average(samples_a)
     mb, sb = time_average(samples_b)
     if ma.shape != mb.shape:
@@ -67,7 +110,19 @@ def agreement(samples_a: np.ndarray, samples_b: np.ndarray, k: float = K_SIGMA, 
 
 @dataclass(frozen=True)
 class RateTest:
-    """The segregation-rate test of one run's steady window."""
+    """The segregation-rate test of one run's steady window.
+
+    Attributes
+    ----------
+    com_drift : float
+        Least-squares change of the large grains' centre of mass over the window, d^s.
+    com_noise : float
+        Its standard error.
+    halves : Agreement
+        The first against the second half of the sampled profiles.
+    steady : bool
+        Whether the run passes.
+    """
 
     com_drift: float  # least-squares change of the large grains' centre of mass over the window, d^s
     com_noise: float  # its standard error (least-squares residuals)
@@ -78,7 +133,18 @@ class RateTest:
 def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
     """Change of z over the window from a least-squares line, its standard error (from the residuals), and the
     two-sided 99 % Student-t critical value for n - 2 degrees of freedom (samples 100 time units apart, Appendix B,
-    are taken as independent)."""
+    are taken as independent).
+
+    Parameters
+    ----------
+    t, z : ndarray
+        Sample times and centre-of-mass heights, at least 4.
+
+    Returns
+    -------
+    tuple of float
+        (drift, its standard error, critical value).
+    """
     from scipy import stats
 
     t, z = np.asarray(t, float), np.asarray(z, float)
@@ -96,7 +162,22 @@ def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
 
 def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA) -> RateTest:
     """Segregation-rate test of one run: the centre-of-mass drift within its 99 % interval of zero, and the first
-    and second halves of the sampled profiles agreeing within ``k`` standard errors."""
+    and second halves of the sampled profiles agreeing within ``k`` standard errors.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Sampled profiles (n_samples >= 4, n_z).
+    t_com, z_com : ndarray
+        Times and large-grain centre-of-mass heights.
+    k : float
+        Standard errors that count as within the noise.
+
+    Returns
+    -------
+    RateTest
+        The test's numbers and verdict.
+    """
     s = np.asarray(samples, float)
     if s.shape[0] < 4:
         raise ValueError(f"the rate test needs >= 4 sampled profiles, got {s.shape[0]}")
@@ -109,7 +190,20 @@ def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: floa
 def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: float = K_SIGMA) -> dict:
     """The steady certificate of one phibar from its runs by initial condition:
     ``{ic: (samples, t_com, z_com)}``.  Certified when every run passes :func:`rate_test` and (with two
-    initial conditions) their time averages agree (:func:`agreement`).  JSON-ready."""
+    initial conditions) their time averages agree (:func:`agreement`).
+
+    Parameters
+    ----------
+    runs : dict
+        Initial condition -> (samples, t_com, z_com).
+    k : float
+        Standard errors that count as within the noise.
+
+    Returns
+    -------
+    dict
+        JSON-ready: the rate tests, the agreement of the first two runs and ``certified``.
+    """
     if not runs:
         raise ValueError("no runs to certify")
     tests = {ic: rate_test(*r, k=k) for ic, r in runs.items()}
@@ -134,7 +228,20 @@ def _json(d: dict) -> dict:
 
 def series_gate(ds, phibar: float) -> tuple[bool, str]:
     """Does the run at ``phibar`` of a profiles series pass :func:`rate_test` on its own samples?  Returns
-    (passes, reason); a run without per-sample data never passes."""
+    (passes, reason); a run without per-sample data never passes.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series with ``phi_s_samples``, ``t_sample`` and ``z_com``.
+    phibar : float
+        The run.
+
+    Returns
+    -------
+    tuple
+        (passes, reason).
+    """
     if "phi_s_samples" not in ds.data_vars:
         return False, "no per-sample data (series archived before they were kept)"
     s = ds.phi_s_samples.sel(phibar=phibar).values

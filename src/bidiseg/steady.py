@@ -36,9 +36,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from . import paper
 from .model import Flux
 
-__all__ = ["profile", "solve", "Solver", "SteadySolution", "check_inputs", "HARD_CASES"]
+__all__ = ["profile", "solve", "Solver", "SteadySolution", "check_inputs", "HARD_CASES", "SOLVER_CACHE_SIZE"]
 
 #: The stability suite: (name, flux kind, parameters, phibar).  Each must be finite and within 1e-8 of exact.
 HARD_CASES: list[tuple[str, str, dict, float]] = [
@@ -495,7 +496,27 @@ class _Interval:
 
 
 def check_inputs(phibar: float, h: float, D0: float) -> tuple[float, float, float]:
-    """Validate phibar in (0, 1), h > 0, D0 > 0 (all finite); raise ValueError naming the argument."""
+    """Validate the arguments of a steady solve: phibar in (0, 1), h > 0, D0 > 0, all finite.
+
+    Parameters
+    ----------
+    phibar : float
+        Depth-mean small-particle concentration (4.11).
+    h : float
+        Flow depth.
+    D0 : float
+        Dimensionless diffusivity.
+
+    Returns
+    -------
+    tuple of float
+        ``(phibar, h, D0)`` as floats.
+
+    Raises
+    ------
+    ValueError
+        Naming the first argument out of range.
+    """
     for name, v in (("phibar", phibar), ("h", h), ("D0", D0)):
         if not np.isfinite(float(v)):
             raise ValueError(f"{name} must be finite, got {v!r}")
@@ -521,8 +542,25 @@ def _check_z(z: ArrayLike, h: float) -> NDArray:
 class SteadySolution:
     """One steady profile: phi(z) on [0, h] with depth-mean ``phibar``.
 
-    ``surface_value`` is the root the profile runs into at z = h; ``log_base_gap`` is
+    Made by :meth:`Solver.solve` or :func:`solve`; evaluate it with :meth:`phi`.  ``log_base_gap`` is
     ``log|phi(0) - r_b|``, exact even where the gap underflows a double.
+
+    Attributes
+    ----------
+    phibar : float
+        The depth-mean (4.11).
+    h : float
+        Flow depth.
+    D0 : float
+        Dimensionless diffusivity.
+    uniform : bool
+        True when the profile is ``phi = phibar`` throughout (phibar on a root of ``f``).
+    surface_value : float
+        The root of ``f`` the profile runs into at z = h (the surface root ``r_s``).
+    base_root : float
+        The root ``r_b`` the profile leaves at the base (phi(0) lies between phibar and it).
+    u_b : float
+        The logistic coordinate of the base value.
     """
 
     phibar: float
@@ -536,15 +574,29 @@ class SteadySolution:
 
     @property
     def base_value(self) -> float:
+        """phi(0), the concentration at the base."""
         return float(self.phi(np.array([0.0]))[0])
 
     @property
     def log_base_gap(self) -> float:
+        """``log|phi(0) - r_b|`` (``-inf`` for a uniform profile), exact where the gap underflows."""
         if self.uniform or self._interval is None:
             return -np.inf
         return float(self._interval.log_abs_delta - _softplus(np.array(self.u_b)))
 
     def phi(self, z: ArrayLike) -> NDArray[np.float64]:
+        """The concentration phi^s(z).
+
+        Parameters
+        ----------
+        z : array_like
+            Heights in [0, h].
+
+        Returns
+        -------
+        ndarray
+            phi^s shaped like ``z``; ``surface_value`` at z = h.
+        """
         z = _check_z(z, self.h)
         if self.uniform or self._interval is None:
             return np.full(z.shape, self.phibar)
@@ -561,9 +613,20 @@ class Solver:
     """Steady solver for one flux and D0; caches the per-interval mean table across phibar and h.
 
     The profile scales with h (it depends on z/h only), so one table serves every run of a series.
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function (5.13, 5.14).
+    D0 : float
+        Dimensionless diffusivity, finite and > 0 (default :data:`bidiseg.paper.D0`).
+    nodes : int
+        Gauss-Legendre points per panel of the mean table.
+    tol : float
+        Relative tolerance of the Newton solves.
     """
 
-    def __init__(self, f: Flux, D0: float = 0.04, nodes: int = 8, tol: float = 1e-15):
+    def __init__(self, f: Flux, D0: float = paper.D0, nodes: int = 8, tol: float = 1e-15):
         if not np.isfinite(D0) or D0 <= 0:
             raise ValueError(f"D0 must be finite and > 0, got {D0!r}")
         self.f = f
@@ -591,6 +654,7 @@ class Solver:
         return self._intervals[key]
 
     def solve(self, phibar: float, h: float = 1.0) -> SteadySolution:
+        """The steady profile with depth-mean ``phibar`` on a layer of depth ``h`` (see :func:`solve`)."""
         phibar, h, _ = check_inputs(phibar, h, self.D0)
         key = self.interval_for(phibar)
         if key is None:
@@ -650,6 +714,7 @@ class Solver:
 
 #: solvers built by :func:`solve`, by (flux, D0), least recently used dropped beyond SOLVER_CACHE_SIZE
 _SOLVERS: OrderedDict = OrderedDict()
+#: the most solvers :func:`solve` keeps
 SOLVER_CACHE_SIZE = 64
 
 
@@ -666,14 +731,57 @@ def _solver(f: Flux, D0: float) -> Solver:
     return hit
 
 
-def solve(f: Flux, phibar: float, h: float = 1.0, D0: float = 0.04) -> SteadySolution:
-    """The steady solution of (5.15) with mean (4.11); see :class:`SteadySolution`.  Solvers are cached by
-    (flux, D0) (at most ``SOLVER_CACHE_SIZE``)."""
+def solve(f: Flux, phibar: float, h: float = 1.0, D0: float = paper.D0) -> SteadySolution:
+    """The steady solution of (5.15) with depth-mean (4.11).
+
+    Solvers are cached by (flux, D0), at most ``SOLVER_CACHE_SIZE`` of them, so a loop over phibar or h builds
+    each flux's table once.
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function (5.13, 5.14).
+    phibar : float
+        Depth-mean small-particle concentration, in (0, 1).
+    h : float
+        Flow depth, > 0.
+    D0 : float
+        Dimensionless diffusivity, > 0 (default :data:`bidiseg.paper.D0`).
+
+    Returns
+    -------
+    SteadySolution
+        The profile; ``.phi(z)`` evaluates it.
+
+    Raises
+    ------
+    ValueError
+        An argument out of range (:func:`check_inputs`).
+    """
     return _solver(f, D0).solve(phibar, h)
 
 
-def profile(f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = 0.04) -> NDArray[np.float64]:
-    """phi^s(z) of eq (5.15) with depth-mean phibar (4.11), shaped like z, for z in [0, h]."""
+def profile(f: Flux, phibar: float, z: ArrayLike, h: float, D0: float = paper.D0) -> NDArray[np.float64]:
+    """phi^s(z) of eq (5.15) with depth-mean phibar (4.11).
+
+    Parameters
+    ----------
+    f : Flux
+        The flux function (5.13, 5.14).
+    phibar : float
+        Depth-mean small-particle concentration, in (0, 1).
+    z : array_like
+        Heights in [0, h].
+    h : float
+        Flow depth, > 0.
+    D0 : float
+        Dimensionless diffusivity, > 0 (default :data:`bidiseg.paper.D0`).
+
+    Returns
+    -------
+    ndarray
+        phi^s shaped like ``z``.
+    """
     phibar, h, D0 = check_inputs(phibar, h, D0)
     z = _check_z(z, h)
     return solve(f, phibar, h, D0).phi(z)

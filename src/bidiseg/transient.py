@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 from scipy.sparse import diags
 
+from . import paper
 from .model import Flux, mean_diameter
 
 __all__ = ["TransientSolution", "solve", "graded_faces", "bagnold_shear_rate"]
@@ -51,7 +52,20 @@ def _positive(name: str, value: float) -> float:
 
 
 def bagnold_shear_rate(z: NDArray, h: float) -> NDArray:
-    """Bagnold shear rate, ``gammadot = (1 - z/h)^(1/2)`` (time in units of the basal shear time)."""
+    """Bagnold shear rate, ``gammadot = (1 - z/h)^(1/2)`` (time in units of the basal shear time).
+
+    Parameters
+    ----------
+    z : ndarray
+        Heights in [0, h].
+    h : float
+        Flow depth.
+
+    Returns
+    -------
+    ndarray
+        ``gammadot`` shaped like ``z`` (0 at and above the surface).
+    """
     return np.sqrt(np.clip(1.0 - z / h, 0.0, None))
 
 
@@ -63,8 +77,29 @@ def _graded_cell_count(n_cells: int, grading: float, zeta_min: float) -> float:
 
 
 def graded_faces(h: float, n_cells: int = 200, grading: float = 0.05, zeta_min: float = 1e-7) -> NDArray:
-    """Cell faces on [0, h]: uniform spacing h/n_cells, refined so dz <= grading (h - z) near the surface,
-    down to a top cell of relative thickness ~zeta_min.  Raises ValueError for a grid of more than MAX_CELLS."""
+    """Cell faces on [0, h]: uniform spacing h/n_cells, refined so dz <= grading (h - z) near the surface.
+
+    Parameters
+    ----------
+    h : float
+        Flow depth, finite and > 0.
+    n_cells : int
+        Cells of the uniform part, in [4, MAX_CELLS].
+    grading : float
+        Largest cell width relative to the distance to the surface, in (0, 1).
+    zeta_min : float
+        Relative thickness ``1 - z/h`` of the top cell, in (0, 1).
+
+    Returns
+    -------
+    ndarray
+        Increasing faces from 0 to h.
+
+    Raises
+    ------
+    ValueError
+        An argument out of range, or a grid of more than MAX_CELLS cells.
+    """
     h = _positive("h", h)
     if not (isinstance(n_cells, (int, np.integer)) or (isinstance(n_cells, float) and n_cells.is_integer())):
         raise ValueError(f"n_cells must be an integer, got {n_cells!r}")
@@ -89,6 +124,26 @@ def graded_faces(h: float, n_cells: int = 200, grading: float = 0.05, zeta_min: 
 
 @dataclass
 class TransientSolution:
+    """The concentration of a transient run at its output times (made by :func:`solve`).
+
+    Attributes
+    ----------
+    t : ndarray
+        Output times.
+    z : ndarray
+        Cell centres.
+    faces : ndarray
+        Cell faces (``len(z) + 1``).
+    phi : ndarray
+        phi^s, shape ``(len(t), len(z))``.
+    mass : ndarray
+        ``sum(dz phi) / h`` at each output time: the depth-mean (4.11), conserved to rounding.
+    nfev : int
+        Right-hand-side evaluations of the integrator.
+    message : str
+        The integrator's message.
+    """
+
     t: NDArray  # output times
     z: NDArray  # cell centres
     faces: NDArray
@@ -98,6 +153,7 @@ class TransientSolution:
     message: str
 
     def relative_mass_drift(self) -> float:
+        """Largest relative change of the depth-mean ``mass`` from its initial value."""
         return float(np.max(np.abs(self.mass - self.mass[0])) / abs(self.mass[0]))
 
 
@@ -141,7 +197,7 @@ def solve(
     h: float,
     t: ArrayLike,
     R: float = 2.0,
-    D0: float = 0.04,
+    D0: float = paper.D0,
     gammadot: Callable[[NDArray, float], NDArray] | None = None,
     n_cells: int = 200,
     grading: float = 0.05,
@@ -153,11 +209,41 @@ def solve(
     ``R`` = d^l/d^s enters through the mean diameter (5.9); lengths are in d^s.  ``gammadot(z, h)``
     defaults to :func:`bagnold_shear_rate`.
 
-    Raises ValueError, naming the argument, for: h, D0, rtol or atol not finite and > 0; R < 1; t not a finite
-    increasing array of times >= 0 ending after 0, or asking for more than MAX_OUTPUT stored values; a grid of
-    more than MAX_CELLS cells; phi0 outside [0, 1] or with depth-mean phibar not in (0, 1); f not finite on
-    [0, 1]; a shear rate gammadot(z, h) not finite and > 0 at every interior face.  Raises RuntimeError if the
-    integrator fails or needs more than WORK_BUDGET right-hand-side cell evaluations.
+    Parameters
+    ----------
+    f : Flux
+        The flux function (5.13, 5.14), finite on [0, 1].
+    phi0 : array_like or callable
+        Initial phi^s at the cell centres, or a function of z giving it; within [0, 1], with both species present.
+    h : float
+        Flow depth, > 0.
+    t : array_like
+        Output times: finite, strictly increasing, >= 0, ending after 0.
+    R : float
+        Size ratio d^l/d^s, >= 1.
+    D0 : float
+        Dimensionless diffusivity, > 0 (default :data:`bidiseg.paper.D0`).
+    gammadot : callable, optional
+        ``gammadot(z, h)``, the shear rate, finite and > 0 at every interior face.
+    n_cells, grading : int, float
+        The grid (:func:`graded_faces`).
+    rtol, atol : float
+        Tolerances of the BDF integrator, > 0.
+
+    Returns
+    -------
+    TransientSolution
+        phi^s at each time in ``t`` and the depth-mean history.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument, for: h, D0, rtol or atol not finite and > 0; R < 1; t not a finite increasing array of
+        times >= 0 ending after 0, or asking for more than MAX_OUTPUT stored values; a grid of more than MAX_CELLS
+        cells; phi0 outside [0, 1] or with depth-mean phibar not in (0, 1); f not finite on [0, 1]; a shear rate
+        gammadot(z, h) not finite and > 0 at every interior face.
+    RuntimeError
+        If the integrator fails or needs more than WORK_BUDGET right-hand-side cell evaluations.
     """
     h, D0, rtol, atol = (_positive(k, v) for k, v in (("h", h), ("D0", D0), ("rtol", rtol), ("atol", atol)))
     if not (np.isfinite(R) and R >= 1):

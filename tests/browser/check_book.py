@@ -1,12 +1,16 @@
 """Open every page of the built book in headless Chromium (Debian's /usr/bin/chromium, driven by Playwright) and
 check: it loads with no console errors, no request leaves the machine, every figure image is present and not
-blank, math is typeset (no raw \\( or $$ left), every figure and table page shows its provenance banner.
-Saves a screenshot per page to book/_build/screenshots/.
+blank, math is typeset (no raw \\( or $$ left), every figure and table page shows its provenance banner, and the API
+reference (api.html) documents every module book/api.md names, with the signatures and Parameters sections of
+:data:`API_SIGNATURES` rendered.
+Pages checked: every top-level HTML page of the build but the generated indices (genindex, py-modindex, search);
+api.html must be among them.  Saves a screenshot per page to book/_build/screenshots/.
 Run by `nox -s book-check` after `nox -s build-book`."""
 
 from __future__ import annotations
 
 import http.server
+import re
 import sys
 import threading
 from functools import partial
@@ -14,7 +18,16 @@ from pathlib import Path
 
 from playwright.sync_api import sync_playwright
 
-HTML = Path(__file__).resolve().parents[2] / "book" / "_build" / "html"
+BOOK = Path(__file__).resolve().parents[2] / "book"
+HTML = BOOK / "_build" / "html"
+#: generated index pages, not pages of the book
+INDICES = ("genindex.html", "py-modindex.html", "search.html")
+#: public functions and classes whose signature and Parameters section the API page must show
+API_SIGNATURES = ("bidiseg.steady.solve", "bidiseg.steady.profile", "bidiseg.steady.Solver", "bidiseg.model.CubicFlux",
+                  "bidiseg.model.segregation_flux", "bidiseg.transient.solve", "bidiseg.fitting.fit_profiles",
+                  "bidiseg.coarse.profile_1d", "bidiseg.layers.classify", "bidiseg.rdf.compute",
+                  "bidiseg.phase.surface_phase", "bidiseg.steadiness.rate_test", "bidiseg.data.load",
+                  "bidiseg.jobs.emit")
 SHOTS = HTML.parent / "screenshots"
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
@@ -37,10 +50,42 @@ CHECK_JS = """() => {
 }"""
 
 
+API_JS = """(args) => {
+  const modules = args.modules.filter(m => !document.getElementById('module-' + m));
+  const signatures = [];
+  for (const name of args.signatures) {
+    const dt = document.getElementById(name);
+    const dd = dt ? dt.nextElementSibling : null;
+    if (!dt) signatures.push(name + ': absent');
+    else if (!dt.innerText.includes(name + '(')) signatures.push(name + ': no signature');
+    else if (!dd || !/Parameters/.test(dd.innerText)) signatures.push(name + ': no Parameters section');
+  }
+  return {modules, signatures, n_functions: document.querySelectorAll('dl.py.function').length,
+          n_classes: document.querySelectorAll('dl.py.class').length};
+}"""
+
+
+def api_modules() -> list[str]:
+    """The modules book/api.md documents (its ``automodule`` directives)."""
+    return re.findall(r"^\.\. automodule:: (\S+)", (BOOK / "api.md").read_text(), flags=re.MULTILINE)
+
+
+def api_problems(page) -> tuple[list[str], str]:
+    """What the rendered API page lacks, and a summary of what it documents."""
+    res = page.evaluate(API_JS, {"modules": api_modules(), "signatures": list(API_SIGNATURES)})
+    problems = [f"module {m} not documented" for m in res["modules"]] + res["signatures"]
+    if res["n_functions"] < 50:
+        problems.append(f"only {res['n_functions']} functions documented")
+    return problems, f"{res['n_functions']} functions, {res['n_classes']} classes"
+
+
 def main() -> int:
-    pages = sorted(p for p in HTML.glob("*.html") if p.name not in ("genindex.html", "search.html"))
+    pages = sorted(p for p in HTML.glob("*.html") if p.name not in INDICES)
     if not pages:
         print(f"no built pages under {HTML}: run `nox -s build-book` first")
+        return 1
+    if not (HTML / "api.html").exists():
+        print(f"no API reference ({HTML / 'api.html'}): is api in book/_toc.yml?")
         return 1
     SHOTS.mkdir(parents=True, exist_ok=True)
     handler = partial(http.server.SimpleHTTPRequestHandler, directory=str(HTML))
@@ -60,9 +105,9 @@ def main() -> int:
             page.goto(base + page_file.name, wait_until="networkidle")
             page.wait_for_timeout(1500)  # MathJax typesets asynchronously
             res = page.evaluate(CHECK_JS)
+            status, api = api_problems(page) if page_file.name == "api.html" else ([], "")
             page.screenshot(path=str(SHOTS / (page_file.stem + ".png")), full_page=True)
             page.close()
-            status = []
             if errors:
                 status.append(f"console errors {errors[:3]}")
             if outside:
@@ -74,7 +119,7 @@ def main() -> int:
             if res["raw_math"]:
                 status.append("raw TeX left on the page (math not typeset)")
             print(f"{'FAIL' if status else 'ok  '} {page_file.name}: {res['n_img']} images, {res['mjx']} typeset formulae"
-                  + ("; " + "; ".join(status) if status else ""))
+                  + (f", {api}" if api else "") + ("; " + "; ".join(status) if status else ""))
             if status:
                 failures.append(page_file.name)
         browser.close()

@@ -25,13 +25,19 @@ from . import zenodo
 from .schema import SCHEMAS, SchemaError, annotate, validate
 from .store import HashMismatchError, Registry, read_dataset, sha256, write_dataset
 
-__all__ = ["load", "archive_root", "Registry", "SCHEMAS", "SchemaError", "HashMismatchError", "write_dataset",
-           "read_dataset", "validate", "annotate", "verify", "save", "sha256"]
+__all__ = ["load", "archive_root", "source_override", "Registry", "SCHEMAS", "SOURCES", "SchemaError",
+           "HashMismatchError", "write_dataset", "read_dataset", "validate", "annotate", "verify", "save", "sha256"]
 
 
 def archive_root() -> Path:
     """``BIDISEG_ARCHIVE``, else the nearest ``data/registry.txt`` above the working directory, else the checkout's
-    ``data/``, else the copy an installed wheel carries (``bidiseg/_archive``)."""
+    ``data/``, else the copy an installed wheel carries (``bidiseg/_archive``).
+
+    Returns
+    -------
+    Path
+        The archive's directory (it holds ``registry.txt`` and ``index.json``).
+    """
     env = os.environ.get("BIDISEG_ARCHIVE")
     if env:
         return Path(env)
@@ -46,7 +52,28 @@ def archive_root() -> Path:
 
 def save(ds: xr.Dataset, name: str, rel: str, selectors: dict, root: Path | None = None,
          key: str | None = None) -> Path:
-    """Write a dataset into the archive (atomically) and register its hash, selectors and product ``key``."""
+    """Write a dataset into the archive (atomically) and register its hash, selectors and product ``key``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset, valid against its schema.
+    name : str
+        Its schema (:data:`~bidiseg.data.schema.SCHEMAS`).
+    rel : str
+        File name relative to the archive.
+    selectors : dict
+        What :func:`load` finds it by (R, theta, tier, ...).
+    root : Path, optional
+        The archive (default :func:`archive_root`).
+    key : str, optional
+        Its build-graph product key.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     root = Path(root or archive_root())
     ds.attrs.setdefault("bidiseg_version", __version__)
     path = write_dataset(ds, name, root / rel)
@@ -54,12 +81,24 @@ def save(ds: xr.Dataset, name: str, rel: str, selectors: dict, root: Path | None
     return path
 
 
+#: the sources :func:`load` reads from
 SOURCES = ("auto", "shipped", "cache", "zenodo")
 
 
 def source_override() -> str | None:
     """``BIDISEG_SOURCE`` when set (``nox -s build-book -- --source zenodo`` sets it): the source that replaces
-    ``"auto"`` and ``"shipped"`` in every :func:`load` (so in every book page); None when unset or empty."""
+    ``"auto"`` and ``"shipped"`` in every :func:`load` (so in every book page).
+
+    Returns
+    -------
+    str or None
+        ``"shipped"``, ``"cache"`` or ``"zenodo"``; None when unset or empty.
+
+    Raises
+    ------
+    ValueError
+        For any other value.
+    """
     env = os.environ.get("BIDISEG_SOURCE", "").strip()
     if env and env not in ("shipped", "cache", "zenodo"):
         raise ValueError(f"BIDISEG_SOURCE must be shipped, cache or zenodo, got {env!r}")
@@ -79,7 +118,7 @@ def load(name: str, source: str = "auto", root: Path | None = None, **selectors)
     Parameters
     ----------
     name : str
-        A dataset of :data:`SCHEMAS` (``profiles``, ``rdf``, ...).
+        A dataset of :data:`~bidiseg.data.schema.SCHEMAS` (``profiles``, ``rdf``, ...).
     source : str
         ``"auto"``: the shipped archive, then the cache, then Zenodo.  ``"shipped"``: the archive in ``data/``
         only.  ``"cache"``: the paper's record files already in the cache, without network access (checked
@@ -90,6 +129,8 @@ def load(name: str, source: str = "auto", root: Path | None = None, **selectors)
         ``not_in_paper_record`` (the reason), which the book's provenance banner shows.
     root : Path, optional
         The shipped archive (default :func:`archive_root`).
+    **selectors
+        What the dataset is found by: ``R``, ``theta``, ``tier``, ``Phi``, ...
 
     Returns
     -------
@@ -160,6 +201,17 @@ def _load(name: str, source: str, root: Path | None, selectors: dict) -> xr.Data
 
 
 def verify(root: Path | None = None) -> list[tuple[str, bool]]:
-    """Re-hash every registered file; returns (file, ok) pairs."""
+    """Re-hash every registered file of the archive.
+
+    Parameters
+    ----------
+    root : Path, optional
+        The archive (default :func:`archive_root`).
+
+    Returns
+    -------
+    list of tuple
+        (file, ok) pairs; ok is False for a missing file or a changed hash.
+    """
     reg = Registry(Path(root or archive_root()))
     return [(f, (reg.root / f).exists() and sha256(reg.root / f) == h) for f, h in sorted(reg.hashes().items())]

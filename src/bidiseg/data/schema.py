@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import xarray as xr
 
+__all__ = ["SCHEMAS", "SchemaError", "validate", "annotate", "SOURCES", "PROVENANCE_COMMON", "PROVENANCE_REGENERATED",
+           "PROVENANCE_USER"]
+
 LENGTH, TIME, VELOCITY, ONE = "d^s", "(d^s/g)^(1/2)", "(g d^s)^(1/2)", "1"
 
 #: name -> {"vars": {var: (dims, units, long_name)}, "coords": {coord: (units, long_name)}, "attrs": [...]}
@@ -73,10 +76,13 @@ SCHEMAS: dict[str, dict] = {
     },
 }
 
+#: attributes every dataset carries
 PROVENANCE_COMMON = ["source", "bidiseg_version"]
+#: attributes of regenerated (DEM) data
 PROVENANCE_REGENERATED = ["scene", "tier", "lammps_version", "deck_hash", "seeds", "ranks", "threads"]
 #: data coarse-grained from a user's own dumps (``bidiseg cg``): the input files and their SHA-256s, as JSON
 PROVENANCE_USER = ["inputs"]
+#: the values of the ``source`` attribute
 SOURCES = ("zenodo", "regenerated", "user")
 
 
@@ -85,6 +91,25 @@ class SchemaError(ValueError):
 
 
 def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
+    """Check a dataset against its schema: variables, dims, units, coordinates, attributes and provenance.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset.
+    name : str
+        Its schema in :data:`SCHEMAS`.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds`` itself.
+
+    Raises
+    ------
+    SchemaError
+        Naming the first variable, coordinate or attribute that does not match.
+    """
     if name not in SCHEMAS:
         raise SchemaError(f"unknown dataset {name!r}; known: {sorted(SCHEMAS)}")
     sch = SCHEMAS[name]
@@ -117,7 +142,20 @@ def validate(ds: xr.Dataset, name: str) -> xr.Dataset:
 
 
 def annotate(ds: xr.Dataset, name: str) -> xr.Dataset:
-    """Put the schema's units and long names on every variable and coordinate (CF style)."""
+    """Put the schema's units and long names on every variable and coordinate (CF style).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset, changed in place.
+    name : str
+        Its schema in :data:`SCHEMAS`.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``ds``, with ``attrs["dataset"] = name``.
+    """
     sch = SCHEMAS[name]
     for var, (_, units, long_name) in (sch["vars"] | sch.get("optional", {})).items():
         if var in ds.variables:

@@ -14,6 +14,8 @@ import xarray as xr
 from ..cbook import sha256
 from .schema import annotate, validate
 
+__all__ = ["HashMismatchError", "Registry", "write_dataset", "read_dataset", "FLAG_SELECTORS"]
+
 #: selectors that mark a different kind of run of the same (R, Phi or phibar): an entry carrying one is found only
 #: when it is asked for (the long Lees-Edwards box, a single intruder)
 FLAG_SELECTORS = ("long", "intruder")
@@ -24,7 +26,22 @@ class HashMismatchError(ValueError):
 
 
 def write_dataset(ds: xr.Dataset, name: str, path: Path) -> Path:
-    """Validate against the schema and write netCDF4 (h5netcdf) atomically: temp file, fsync, rename."""
+    """Validate against the schema and write netCDF4 (h5netcdf) atomically: temp file, fsync, rename.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset (annotated with the schema's units first).
+    name : str
+        Its schema.
+    path : Path
+        The file; its directory is made if absent.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     ds = validate(annotate(ds, name), name)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -41,7 +58,29 @@ def write_dataset(ds: xr.Dataset, name: str, path: Path) -> Path:
 
 
 def read_dataset(path: Path, name: str, expected_sha256: str | None = None) -> xr.Dataset:
-    """Read a file, checking its hash (if given) before parsing and its schema after."""
+    """Read a file, checking its hash (if given) before parsing and its schema after.
+
+    Parameters
+    ----------
+    path : Path
+        A netCDF file.
+    name : str
+        Its schema.
+    expected_sha256 : str, optional
+        The registry's hash of the file.
+
+    Returns
+    -------
+    xarray.Dataset
+        The dataset, loaded into memory.
+
+    Raises
+    ------
+    HashMismatchError
+        If the file's hash differs from ``expected_sha256``.
+    ValueError
+        If the file is not readable netCDF (a :class:`~bidiseg.data.schema.SchemaError` if it does not match).
+    """
     path = Path(path)
     if expected_sha256 is not None:
         got = sha256(path)
@@ -56,7 +95,13 @@ def read_dataset(path: Path, name: str, expected_sha256: str | None = None) -> x
 
 
 class Registry:
-    """``data/registry.txt`` (pooch format: ``file sha256:hex``) and ``data/index.json`` (what each file holds)."""
+    """``data/registry.txt`` (pooch format: ``file sha256:hex``) and ``data/index.json`` (what each file holds).
+
+    Parameters
+    ----------
+    root : Path
+        The archive directory.
+    """
 
     def __init__(self, root: Path):
         self.root = Path(root)
@@ -64,6 +109,7 @@ class Registry:
         self.index_path = self.root / "index.json"
 
     def hashes(self) -> dict[str, str]:
+        """File -> sha256 hex of every registered file (empty without a registry)."""
         if not self.reg_path.exists():
             return {}
         out = {}
@@ -74,6 +120,7 @@ class Registry:
         return out
 
     def entries(self) -> list[dict]:
+        """The index: one dict per file (``file``, ``dataset``, ``selectors``, ``source``, ``key``)."""
         return json.loads(self.index_path.read_text()) if self.index_path.exists() else []
 
     @contextlib.contextmanager
@@ -117,6 +164,9 @@ class Registry:
             self._write(self.hashes(), entries)
 
     def find(self, name: str, selectors: dict) -> list[dict]:
+        """The index entries of dataset ``name`` matching ``selectors`` (numbers compared to 1e-9; a flag such as
+        ``long`` or ``intruder`` must agree)."""
+
         def match(e: dict) -> bool:
             flags_agree = all(bool(e["selectors"].get(f)) == bool(selectors.get(f)) for f in FLAG_SELECTORS)
             return e["dataset"] == name and flags_agree and all(

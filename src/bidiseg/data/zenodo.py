@@ -4,13 +4,13 @@ The paper's data-availability statement: "The coarse-grained small-particle conc
 RDF g(r) obtained from DEM simulations and used to create plots in this paper are archived at Zenodo".  So the
 record holds three kinds of data, and :data:`LAYOUT` says how each becomes one of our datasets:
 
-=========  ========  ==============================  =======================================================
-dataset    fills     record file (pattern)           columns (first row a header)
-=========  ========  ==============================  =======================================================
-profiles   ``phi_s`` ``phi_s_R{R}_theta{theta}.csv`` ``z,<phibar>,<phibar>,...``: z, then phi^s per run
-profiles   ``u``     ``u_R{R}_theta{theta}.csv``     ``z,<phibar>,...``: z, then u per run (optional part)
-rdf        ``g``     ``g_r_R{R}_Phi{Phi}.csv``       ``r,<state>,<state>,...``: r, then g(r) per state
-=========  ========  ==============================  =======================================================
+========  =========  ===============================  =====================================================
+dataset   fills      record file (pattern)            columns (first row a header)
+========  =========  ===============================  =====================================================
+profiles  ``phi_s``  ``phi_s_R{R}_theta{theta}.csv``  ``z,<phibar>,<phibar>,...``: z, then phi^s per run
+profiles  ``u``      ``u_R{R}_theta{theta}.csv``      ``z,<phibar>,...``: z, then u per run (optional part)
+rdf       ``g``      ``g_r_R{R}_Phi{Phi}.csv``        ``r,<state>,<state>,...``: r, then g(r) per state
+========  =========  ===============================  =====================================================
 
 **Assumed, not read from the record** (these machines have no internet): the file names, the CSV layout, and
 the units -- lengths z and r in d^s, u in (g d^s)^(1/2), z measured from the top of the rough base as in figure 2,
@@ -42,17 +42,27 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__
+from .. import __version__, paper
 from .store import FLAG_SELECTORS, HashMismatchError
 
+__all__ = ["DOI", "TIMEOUT", "CONNECT_TIMEOUT", "BACKOFF", "KNOWN_HASHES", "HINT", "LAYOUT", "ASSEMBLE",
+           "NotInRecordError", "Part", "profile_csv", "rdf_csv", "parts", "record_selectors", "listing", "locate",
+           "assemble", "cache_dir", "cached_files", "cached", "from_cache", "with_retries", "record", "fetch",
+           "from_record"]
+
+#: the paper's Zenodo record
 DOI = "10.5281/zenodo.17910940"
-TIMEOUT = 5.0  # s, read timeout of one request
-CONNECT_TIMEOUT = 3.0  # s: an unreachable host fails within this, without retries
-BACKOFF = 0.5  # s, the first wait before a retry; doubled after each failed attempt
+#: s, the read timeout of one request
+TIMEOUT = 5.0
+#: s: an unreachable host fails within this, without retries
+CONNECT_TIMEOUT = 3.0
+#: s, the first wait before a retry; doubled after each failed attempt
+BACKOFF = 0.5
 #: pinned checksums of the record's files (pooch form, "md5:<hex>" as the record's API lists them): a cached
 #: copy is verified against them offline, and a download must match them.  Empty until read from the record
 #: (these machines have no internet); a file not listed here is checked against the record when downloaded only.
 KNOWN_HASHES: dict[str, str] = {}
+#: what to do instead, appended to every network error
 HINT = ("use the archive shipped in data/ (`bidiseg data list`) or regenerate the data with LAMMPS "
         "(`bidiseg regenerate SCENE --tier mini`)")
 
@@ -77,7 +87,20 @@ def _table(path: Path, first: str) -> tuple[np.ndarray, list[str], np.ndarray]:
 
 
 def profile_csv(path: Path, variable: str) -> xr.DataArray:
-    """``z,<phibar>,...`` -> ``variable`` (phibar, z): phi^s or u of each run against the height z."""
+    """``z,<phibar>,...`` -> ``variable`` (phibar, z): phi^s or u of each run against the height z.
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file.
+    variable : str
+        The name of the array.
+
+    Returns
+    -------
+    xarray.DataArray
+        Dims (phibar, z).
+    """
     z, labels, values = _table(path, "z")
     try:
         phibar = [float(lab) for lab in labels]
@@ -87,14 +110,41 @@ def profile_csv(path: Path, variable: str) -> xr.DataArray:
 
 
 def rdf_csv(path: Path, variable: str) -> xr.DataArray:
-    """``r,<state>,...`` -> ``g`` (state, r): one g(r) per state (e.g. the strain window it averages)."""
+    """``r,<state>,...`` -> ``g`` (state, r): one g(r) per state (e.g. the strain window it averages).
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file.
+    variable : str
+        The name of the array.
+
+    Returns
+    -------
+    xarray.DataArray
+        Dims (state, r).
+    """
     r, labels, values = _table(path, "r")
     return xr.DataArray(values, dims=("state", "r"), coords={"state": labels, "r": r}, name=variable)
 
 
 @dataclass(frozen=True)
 class Part:
-    """One kind of record file: the dataset and variable it fills, its name pattern, its converter."""
+    """One kind of record file: the dataset and variable it fills, its name pattern, its converter.
+
+    Attributes
+    ----------
+    dataset : str
+        The dataset the file fills.
+    variable : str
+        The variable of it the file fills.
+    pattern : str
+        The file name; ``{name}`` stands for a selector's number.
+    convert : callable
+        ``convert(path, variable)`` -> xarray.DataArray.
+    required : bool
+        Whether the dataset needs this file.
+    """
 
     dataset: str
     variable: str
@@ -104,6 +154,7 @@ class Part:
 
     @property
     def keys(self) -> list[str]:
+        """The selectors the pattern names, in order."""
         return re.findall(r"{(\w+)}", self.pattern)
 
     def name_for(self, selectors: dict) -> str:
@@ -118,6 +169,7 @@ class Part:
         return m is not None and all(abs(float(m[k]) - float(selectors[k])) < 1e-9 for k in self.keys)
 
 
+#: the record's files, by the dataset they fill (assumed: see the module's description)
 LAYOUT: tuple[Part, ...] = (
     Part("profiles", "phi_s", "phi_s_R{R}_theta{theta}.csv", profile_csv),
     Part("profiles", "u", "u_R{R}_theta{theta}.csv", profile_csv, required=False),
@@ -126,7 +178,23 @@ LAYOUT: tuple[Part, ...] = (
 
 
 def parts(name: str) -> list[Part]:
-    """The parts of dataset ``name`` in the record (NotInRecordError if the record holds no such dataset)."""
+    """The parts of dataset ``name`` in the record.
+
+    Parameters
+    ----------
+    name : str
+        A dataset.
+
+    Returns
+    -------
+    list of Part
+        Its parts in :data:`LAYOUT`.
+
+    Raises
+    ------
+    NotInRecordError
+        If the record holds no such dataset.
+    """
     found = [p for p in LAYOUT if p.dataset == name]
     if not found:
         raise NotInRecordError(f"the paper's Zenodo record holds no {name!r} data (its layout, "
@@ -137,8 +205,25 @@ def parts(name: str) -> list[Part]:
 def record_selectors(name: str, selectors: dict) -> dict:
     """The selectors the record files ``name`` by; ``tier`` (ours, not the paper's) is dropped.
 
-    NotInRecordError for a flag such as ``long=1`` (a bidiseg box, not the paper's) or a selector the layout lacks;
-    TypeError naming a selector the layout needs and the call did not give."""
+    Parameters
+    ----------
+    name : str
+        A dataset of the record.
+    selectors : dict
+        The caller's selectors.
+
+    Returns
+    -------
+    dict
+        The selectors of the record's file names.
+
+    Raises
+    ------
+    NotInRecordError
+        For a flag such as ``long=1`` (a bidiseg box, not the paper's) or a selector the layout lacks.
+    TypeError
+        Naming a selector the layout needs and the call did not give.
+    """
     keys = parts(name)[0].keys
     out = {}
     for k, v in selectors.items():
@@ -155,7 +240,20 @@ def record_selectors(name: str, selectors: dict) -> dict:
 
 
 def listing(names: Iterable[str], limit: int = 240) -> str:
-    """File names on one line, cut after about ``limit`` characters with a count of the rest."""
+    """File names on one line, cut after about ``limit`` characters with a count of the rest.
+
+    Parameters
+    ----------
+    names : iterable of str
+        File names.
+    limit : int
+        About how many characters to show.
+
+    Returns
+    -------
+    str
+        The sorted names, comma-separated.
+    """
     names = sorted(names)
     shown, size = [], 0
     for n in names:
@@ -170,8 +268,29 @@ def listing(names: Iterable[str], limit: int = 240) -> str:
 def locate(name: str, selectors: dict, names: Iterable[str], where: str) -> dict[Part, str]:
     """The files among ``names`` that make dataset ``name`` at ``selectors``: {part: file name}.
 
-    NotInRecordError, naming the expected file and listing ``names``, when a required part has no match; a
-    ValueError when two files match one part."""
+    Parameters
+    ----------
+    name : str
+        A dataset of the record.
+    selectors : dict
+        Its selectors.
+    names : iterable of str
+        The file names available.
+    where : str
+        Where they are, for messages.
+
+    Returns
+    -------
+    dict
+        Part -> file name.
+
+    Raises
+    ------
+    NotInRecordError
+        Naming the expected file and listing ``names``, when a required part has no match.
+    ValueError
+        When two files match one part.
+    """
     names = list(names)
     sel = record_selectors(name, selectors)
     found = {}
@@ -200,7 +319,7 @@ def _profiles(arrays: dict[str, xr.DataArray], sel: dict) -> xr.Dataset:
     R, theta = float(sel["R"]), float(sel["theta"])
     return xr.Dataset({"phi_s": phi, "u": nan if u is None else u.assign_coords(phibar=phi.phibar), "Phi": nan,
                        "h": ("phibar", h)},
-                      attrs={"R": R, "theta": theta, "c": 0.8 * R, "base_offset": 1.5 * R})
+                      attrs={"R": R, "theta": theta, "c": paper.c_broad(R), "base_offset": 1.5 * R})
 
 
 def _rdf(arrays: dict[str, xr.DataArray], sel: dict) -> xr.Dataset:
@@ -210,11 +329,27 @@ def _rdf(arrays: dict[str, xr.DataArray], sel: dict) -> xr.Dataset:
                                        "n_snapshots": 29, "window": "14/gammadot before each state (paper, section 3.2)"})
 
 
+#: dataset -> the function that assembles it from its record files' arrays
 ASSEMBLE: dict[str, Callable[[dict[str, xr.DataArray], dict], xr.Dataset]] = {"profiles": _profiles, "rdf": _rdf}
 
 
 def assemble(name: str, files: dict[Part, Path], selectors: dict) -> xr.Dataset:
-    """Our dataset ``name`` from its record files (schema attributes set; validation is the caller's)."""
+    """Our dataset ``name`` from its record files (schema attributes set; validation is the caller's).
+
+    Parameters
+    ----------
+    name : str
+        A dataset of the record.
+    files : dict
+        Part -> local path of its file.
+    selectors : dict
+        The dataset's selectors.
+
+    Returns
+    -------
+    xarray.Dataset
+        With ``source="zenodo"`` and the record's DOI.
+    """
     sel = record_selectors(name, selectors)
     arrays = {part.variable: part.convert(Path(path), part.variable) for part, path in files.items()}
     ds = ASSEMBLE[name](arrays, sel)
@@ -241,13 +376,26 @@ def _pooch():
 
 
 def cache_dir() -> Path:
+    """The local cache of the record's files.
+
+    Returns
+    -------
+    Path
+        ``BIDISEG_DATA_DIR``, else pooch's ``os_cache("bidiseg")``.
+    """
     if os.environ.get("BIDISEG_DATA_DIR"):
         return Path(os.environ["BIDISEG_DATA_DIR"])
     return Path(_pooch().os_cache("bidiseg"))
 
 
 def cached_files() -> list[str]:
-    """Names of the files in the cache (no network access)."""
+    """Names of the files in the cache (no network access).
+
+    Returns
+    -------
+    list of str
+        Sorted file names.
+    """
     d = cache_dir()
     return sorted(p.name for p in d.iterdir() if p.is_file()) if d.is_dir() else []
 
@@ -255,7 +403,21 @@ def cached_files() -> list[str]:
 def cached(fname: str) -> Path | None:
     """The cached copy of ``fname`` (no network access), or None if there is none.
 
-    Raises HashMismatchError if ``KNOWN_HASHES`` pins a checksum the copy does not match."""
+    Parameters
+    ----------
+    fname : str
+        A file of the record.
+
+    Returns
+    -------
+    Path or None
+        The cached file.
+
+    Raises
+    ------
+    HashMismatchError
+        If ``KNOWN_HASHES`` pins a checksum the copy does not match.
+    """
     path = cache_dir() / fname
     if not path.is_file():
         return None
@@ -270,7 +432,25 @@ def cached(fname: str) -> Path | None:
 
 
 def from_cache(name: str, selectors: dict) -> xr.Dataset:
-    """Dataset ``name`` from the record's files in the cache, without network access (NotInRecordError if absent)."""
+    """Dataset ``name`` from the record's files in the cache, without network access.
+
+    Parameters
+    ----------
+    name : str
+        A dataset of the record.
+    selectors : dict
+        Its selectors.
+
+    Returns
+    -------
+    xarray.Dataset
+        Assembled, not yet validated.
+
+    Raises
+    ------
+    NotInRecordError
+        If a file it needs is not in the cache.
+    """
     found = locate(name, selectors, cached_files(), f"the cache {cache_dir()}")
     return assemble(name, {part: cached(f) for part, f in found.items()}, selectors)
 
@@ -293,7 +473,29 @@ def _retryable(err: Exception) -> bool:
 def with_retries(call: Callable[[tuple[float, float]], object], end: float, what: str, timeout: float = TIMEOUT):
     """``call((connect, read))`` until it succeeds, retrying timeouts and HTTP 5xx with exponential backoff until
     the monotonic time ``end``; no attempt's timeouts reach past ``end``.  Failures become one-line
-    ConnectionErrors naming ``what`` and the attempts."""
+    ConnectionErrors naming ``what`` and the attempts.
+
+    Parameters
+    ----------
+    call : callable
+        ``call((connect_timeout, read_timeout))``, raising a ``requests`` exception on failure.
+    end : float
+        The deadline, on ``time.monotonic()``.
+    what : str
+        What is fetched, for messages.
+    timeout : float
+        Read timeout of one attempt, s.
+
+    Returns
+    -------
+    object
+        What ``call`` returns.
+
+    Raises
+    ------
+    ConnectionError
+        When an attempt fails for good or the deadline passes.
+    """
     import requests
 
     t0, wait, attempt = time.monotonic(), BACKOFF, 0
@@ -347,7 +549,13 @@ def record(timeout: float = TIMEOUT, deadline: float | None = None) -> dict[str,
     timeout : float
         Read timeout of each request, s.
     deadline : float, optional
-        Total time for all attempts, s (default 2 x ``timeout``)."""
+        Total time for all attempts, s (default 2 x ``timeout``).
+
+    Returns
+    -------
+    dict
+        File name -> (download URL, checksum).
+    """
     return _record(_deadline(timeout, deadline), timeout)
 
 
@@ -394,6 +602,11 @@ def fetch(fname: str, progressbar: bool = True, timeout: float = TIMEOUT, deadli
     deadline : float, optional
         Total time for the record's file list and the download with their retries, s (default 2 x ``timeout``).
 
+    Returns
+    -------
+    Path
+        The cached file.
+
     Raises
     ------
     NotInRecordError
@@ -410,7 +623,22 @@ def from_record(name: str, selectors: dict, progressbar: bool = False, timeout: 
                 deadline: float | None = None) -> xr.Dataset:
     """Dataset ``name`` at ``selectors`` from the paper's record: its file list, the matching files downloaded
     (or verified in the cache), converted.  Same parameters and errors as :func:`fetch`; the deadline covers the
-    whole dataset."""
+    whole dataset.
+
+    Parameters
+    ----------
+    name : str
+        A dataset of the record.
+    selectors : dict
+        Its selectors.
+    progressbar, timeout, deadline
+        As for :func:`fetch`.
+
+    Returns
+    -------
+    xarray.Dataset
+        Assembled, not yet validated.
+    """
     end = _deadline(timeout, deadline)
     parts(name)  # a dataset the layout lacks fails before any network access
     record_selectors(name, selectors)
