@@ -30,11 +30,10 @@ sphinx:
     napoleon_use_rtype: false
     napoleon_use_ivar: true
     # -n: a type written in a docstring's Attributes section ("ndarray", "list of str") is text, not a target;
-    # references to the package's own (capitalised) classes stay checked
-    nitpick_ignore_regex: [["py:class", "[^A-Z].*"]]
-    # private helpers named in public docstrings of modules other than this page's: to be removed with the refs
-    nitpick_ignore: [["py:mod", "deck"], ["py:func", "_model_claim"], ["py:func", "_parameter_claim"],
-                     ["py:func", "_frames_gate"]]
+    # references to the package's own (capitalised) classes stay checked.  Private helpers (_name) named in public
+    # docstrings are not on the page, nor is a module named without its package (bidiseg.dem.scene's "deck").
+    # (nitpick_ignore would compare tuples with YAML's lists, so every entry is a regex.)
+    nitpick_ignore_regex: [["py:class", "[^A-Z].*"], ["py:func", "_.*"], ["py:mod", "deck"]]
     html_context: {default_mode: light}
     html_show_copyright: false
     nb_merge_streams: true
