@@ -42,8 +42,12 @@ import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
 
+from . import paper
+from .dem.species import Species
+
 __all__ = ["Box", "Frame", "DumpError", "read", "iter_frames", "positions", "diameters", "COORDINATE_SETS",
-           "coarse_grain", "check_types", "check_columns", "base_top", "depth_average", "TypeSelectionError"]
+           "coarse_grain", "check_types", "check_columns", "types_present", "base_top", "depth_average",
+           "TypeSelectionError", "SURFACE_PHI", "BASE_OFFSET_DL", "BASE_PERCENTILE"]
 
 #: the coordinate column triples a dump can carry, in the order they are preferred
 COORDINATE_SETS = (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs"), ("xsu", "ysu", "zsu"))
@@ -349,7 +353,13 @@ def check_columns(frames: list[Frame]) -> None:
 
 
 def types_present(frames: list[Frame]) -> set[int]:
-    """Every grain type found in any frame."""
+    """Every grain type found in any frame.
+
+    Raises
+    ------
+    DumpError
+        If a frame lacks a column coarse-graining needs (:func:`check_columns`).
+    """
     check_columns(frames)
     return {int(t) for f in frames for t in np.unique(f["type"])}
 
@@ -412,7 +422,7 @@ def depth_average(z: NDArray, phi: NDArray, h: float) -> float:
     return float(np.sum((pp[1:] + pp[:-1]) * np.diff(zz)) / 2 / h)
 
 
-def coarse_grain(frames: list[Frame], large_types: tuple[int, ...] = (2,), base_types: tuple[int, ...] = (),
+def coarse_grain(frames: list[Frame], large_types: tuple[int, ...] = (int(Species.LARGE),), base_types: tuple[int, ...] = (),
                  c: float | None = None, dz: float = 0.1) -> xr.Dataset:
     """Time-averaged steady profile of a set of frames, as Appendix B builds it, in the ``profiles`` schema.
 
@@ -428,8 +438,8 @@ def coarse_grain(frames: list[Frame], large_types: tuple[int, ...] = (2,), base_
     frames : list of Frame
         Snapshots of the steady flow, each with ``type``, a z coordinate and ``diameter`` or ``radius``.
     large_types, base_types : tuple of int
-        Grain types of the large species, and of the base (excluded from the profile; it defines z = 0).
-        Every other type is small.
+        Grain types of the large species (default: bidiseg's own, :attr:`bidiseg.dem.species.Species.LARGE`), and of
+        the base (excluded from the profile; it defines z = 0).  Every other type is small.
     c : float, optional
         Coarse-graining width in d^s; default 0.8 d^l (Appendix B).
     dz : float
@@ -447,7 +457,7 @@ def coarse_grain(frames: list[Frame], large_types: tuple[int, ...] = (2,), base_
 
     grains, d_s, d_l = _grains(frames, tuple(large_types), tuple(base_types))
     R = d_l / d_s
-    c = 0.8 * R if c is None else float(c)
+    c = paper.c_broad(R) if c is None else float(c)
     if not (np.isfinite(dz) and 0 < dz < c):
         raise ValueError(f"dz must be > 0 and smaller than c = {c:g} d^s, got {dz!r}")
     z_top = max(float(np.max(g[0])) for g in grains)

@@ -12,28 +12,43 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import deck
 from .engine import preload_mpi
-from .scene import Contact, ParticleSet, Scene, SimpleShear
+from .scene import Contact
+from .species import Species
+
+__all__ = ["Collision", "collide"]
 
 
 @dataclass
 class Collision:
+    """What :func:`collide` measured.
+
+    Attributes
+    ----------
+    contact_time_over_tc : float
+        Duration of the contact over t_c.
+    restitution : float
+        Normal restitution (relative normal velocity after over before).
+    energy_ratio : float
+        Final over initial kinetic energy (translational + rotational).
+    max_energy_ratio : float
+        The largest ratio seen at any step.
+    """
+
     contact_time_over_tc: float
     restitution: float
-    energy_ratio: float  # final / initial kinetic (translational + rotational)
-    max_energy_ratio: float  # the largest ratio seen at any step
+    energy_ratio: float
+    max_energy_ratio: float
 
 
-def _lammps(R: float, contact: Contact, d: list[float]):
+def _lammps():
     preload_mpi()
     from lammps import lammps
 
-    sc = Scene("check", SimpleShear(), ParticleSet(R=R, phibar=0.5, mass_per_area=None, solids_fraction=0.5), contact)
     L = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     L.commands_list(["units lj", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes",
-                     "region box block -60 60 -60 60 -60 60", "create_box 2 box"])
-    return L, sc
+                     "region box block -60 60 -60 60 -60 60", f"create_box {len(Species)} box"])
+    return L
 
 
 def _energy(L) -> float:
@@ -41,16 +56,38 @@ def _energy(L) -> float:
 
 
 def collide(d1: float, d2: float, contact: Contact, v: float = 1.0, b: float = 0.0, omega: float = 0.0) -> Collision:
-    """Particle 2 (diameter d2) hits particle 1 at speed v, impact parameter b, with spin omega about z."""
+    """Particle 2 (diameter d2) hits particle 1 at speed v, impact parameter b, with spin omega about z.
+
+    Parameters
+    ----------
+    d1, d2 : float
+        Diameters in d^s; the larger one sets R (a grain smaller than R is small, else large).
+    contact : Contact
+        The contact law (its pair commands, with k_n per species pair at size ratio R).
+    v : float
+        Impact speed.
+    b : float
+        Impact parameter.
+    omega : float
+        Spin of particle 2 about z.
+
+    Returns
+    -------
+    Collision
+    """
     R = max(d1, d2, 1.0)
-    L, sc = _lammps(R, contact, [d1, d2])
+    L = _lammps()
     D = (d1 + d2) / 2
+
+    def species(d: float) -> int:
+        return int(Species.SMALL if d < R else Species.LARGE)
+
     try:
         L.commands_list([
-            f"create_atoms {1 if d1 < R else 2} single 0 0 0",
-            f"create_atoms {1 if d2 < R else 2} single {np.sqrt(D**2 - b**2) + 0.002:.12g} {b:.12g} 0",
+            f"create_atoms {species(d1)} single 0 0 0",
+            f"create_atoms {species(d2)} single {np.sqrt(D**2 - b**2) + 0.002:.12g} {b:.12g} 0",
             f"set atom 1 diameter {d1} density 1", f"set atom 2 diameter {d2} density 1",
-            *deck.pair_commands(sc),
+            *contact.pair_commands(R),
             f"timestep {contact.dt}", "neighbor 0.3 bin", "fix nve all nve/sphere",
             f"set atom 2 vx {-v} omega 0 0 {omega}", "compute ke all ke", "compute rke all erotate/sphere",
             "variable dx equal x[2]-x[1]", "variable dy equal y[2]-y[1]", "run 0",

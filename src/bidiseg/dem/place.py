@@ -1,10 +1,11 @@
 """Initial particle placement, written as a LAMMPS data file (atom_style sphere).
 
 Diameters are drawn uniformly in (1 -+ poly) d^v until each species' volume budget is met (the paper:
-10 % polydispersity either side of the mean).  Chute: a base mixture (frozen after settling) at the bottom,
-then the flowing grains as a layer of large particles with the small particles on top (§2.1's initial
-condition).  Shear box: a loose random mixture filling the box, compressed to Phi by the deck.
-Particles start on a loose lattice (cell = largest diameter x 1.05, small jitter), so nothing overlaps.
+10 % polydispersity either side of the mean).  Each kind of flow composes its placement from the primitives
+here (:meth:`bidiseg.dem.flow.Flow.place`): chute, a base mixture (frozen after settling) at the bottom, then the
+flowing grains as a layer of large particles with the small particles on top (§2.1's initial condition); shear
+box, a loose random mixture filling the box, compressed to Phi by the deck.  Particles start on a loose lattice
+(cell = largest diameter x 1.05, small jitter), so nothing overlaps.
 """
 
 from __future__ import annotations
@@ -12,29 +13,68 @@ from __future__ import annotations
 from dataclasses import dataclass
 from math import pi
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scene import InclinedPlane, Scene, SimpleShear
+from .species import Species
 
-SMALL, LARGE = 1, 2  # LAMMPS atom types
+if TYPE_CHECKING:
+    from .scene import Scene
+
+__all__ = ["Placement", "place", "write_data", "draw_diameters", "lattice", "monolayer", "SMALL", "LARGE"]
+
+SMALL, LARGE = Species.SMALL, Species.LARGE  # LAMMPS atom types
 
 
 @dataclass
 class Placement:
-    x: np.ndarray  # (N, 3)
+    """Particles as the data file gets them.
+
+    Attributes
+    ----------
+    x : ndarray, shape (N, 3)
+        Positions in d^s.
+    d : ndarray, shape (N,)
+        Diameters in d^s.
+    type : ndarray, shape (N,)
+        Atom types (:class:`~bidiseg.dem.species.Species`).
+    box : tuple of float
+        Lx, Ly, Lz in d^s.
+    n_base : int
+        The first ``n_base`` atoms are the base (chute only).
+    """
+
+    x: np.ndarray
     d: np.ndarray
     type: np.ndarray
-    box: tuple[float, float, float]  # Lx, Ly, Lz (in d^s)
-    n_base: int  # the first n_base atoms are the base (chute only)
+    box: tuple[float, float, float]
+    n_base: int
 
     @property
     def n(self) -> int:
+        """The number of particles."""
         return len(self.d)
 
 
-def _draw(rng: np.random.Generator, d_mean: float, poly: float, volume: float) -> np.ndarray:
-    """Diameters uniform in d_mean (1 +- poly) whose total volume is closest to ``volume``."""
+def draw_diameters(rng: np.random.Generator, d_mean: float, poly: float, volume: float) -> np.ndarray:
+    """Diameters uniform in d_mean (1 +- poly) whose total volume is closest to ``volume``.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    d_mean : float
+        Mean diameter in d^s.
+    poly : float
+        Polydispersity (0 = monodisperse).
+    volume : float
+        The species' volume budget in d^s^3.
+
+    Returns
+    -------
+    ndarray
+        The diameters (none for a budget <= 0).
+    """
     if volume <= 0:
         return np.zeros(0)
     mean_vol = pi / 6 * d_mean**3 * (1 + poly**2)  # E[d^3] for uniform d: d^3 (1 + poly^2)
@@ -45,8 +85,25 @@ def _draw(rng: np.random.Generator, d_mean: float, poly: float, volume: float) -
     return d[:k]
 
 
-def _lattice(d: np.ndarray, Lx: float, Ly: float, z0: float, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    """Put spheres on a simple lattice of cell max(d) * 1.05 filling x-y, layer by layer from z0."""
+def lattice(d: np.ndarray, Lx: float, Ly: float, z0: float, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """Put spheres on a simple lattice of cell max(d) * 1.05 filling x-y, layer by layer from z0.
+
+    Parameters
+    ----------
+    d : ndarray
+        Diameters.
+    Lx, Ly : float
+        Lateral box in d^s.
+    z0 : float
+        Bottom of the first layer.
+    rng : numpy.random.Generator
+        For a jitter of 2 % of a cell in x and y.
+
+    Returns
+    -------
+    tuple
+        Positions (N, 3) and the top of the last layer.
+    """
     if len(d) == 0:
         return np.zeros((0, 3)), z0
     cell = d.max() * 1.05
@@ -62,9 +119,20 @@ def _lattice(d: np.ndarray, Lx: float, Ly: float, z0: float, rng: np.random.Gene
     return np.column_stack([x, y, z]), z0 + (layer.max() + 1) * cell
 
 
-def _monolayer(d: np.ndarray, Lx: float, Ly: float, rng: np.random.Generator, max_tries: int = 200_000) -> np.ndarray:
+def monolayer(d: np.ndarray, Lx: float, Ly: float, rng: np.random.Generator, max_tries: int = 200_000) -> np.ndarray:
     """Random sequential addition of spheres of diameters ``d`` resting on z = 0 (centres at z = d/2), no two
-    overlapping under x-y periodicity.  Raises if the area fraction asked for cannot be reached."""
+    overlapping under x-y periodicity.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        The positions.
+
+    Raises
+    ------
+    RuntimeError
+        If the area fraction asked for cannot be reached in ``max_tries`` trial positions.
+    """
     xy = np.zeros((0, 2))
     placed: list[float] = []
     tries = 0
@@ -85,94 +153,36 @@ def _monolayer(d: np.ndarray, Lx: float, Ly: float, rng: np.random.Generator, ma
     return np.column_stack([xy, 0.5 * d])
 
 
-#: The mixed base (§2.1): area fraction of its large-grain monolayer, and the fraction of the voids of the slab
-#: 0 < z < d^l that its small grains fill (at packing 0.58): the large grains' caps stand ~0.2 d^l proud.
-MIXED_BASE_AREA_FRACTION = 0.45
-MIXED_BASE_FILL = 0.8
-
-
-def _mixed_base(rng: np.random.Generator, R: float, poly_l: float, poly_s: float, Lx: float, Ly: float):
-    """§2.1's rough base: a random monolayer of large grains on the plane, small grains poured into its gaps.
-
-    Returns (positions, diameters, types, top of the placed base)."""
-    A = Lx * Ly
-    n_l = max(1, int(round(MIXED_BASE_AREA_FRACTION * A / (pi / 4 * R**2))))
-    db_l = R * (1 + poly_l * (2 * rng.random(n_l) - 1)) if poly_l > 0 else np.full(n_l, R)
-    xb_l = _monolayer(db_l, Lx, Ly, rng)
-    voids = A * R - np.sum(pi / 6 * db_l**3)
-    db_s = _draw(rng, 1.0, poly_s, 0.58 * MIXED_BASE_FILL * voids)
-    xb_s, z = _lattice(db_s, Lx, Ly, 1.05 * db_l.max(), rng)  # poured from above the large grains
-    x = np.vstack([xb_l, xb_s])
-    d = np.concatenate([db_l, db_s])
-    t = np.concatenate([np.full(len(db_l), LARGE), np.full(len(db_s), SMALL)])
-    return x, d, t, z
-
-
-def _layered_base(rng: np.random.Generator, R: float, poly_l: float, poly_s: float, Lx: float, Ly: float,
-                  thickness: float):
-    """The mini-era base: a 50/50 (by volume) mixture of ``thickness`` d^l at Phi ~ 0.6, large lattice first."""
-    Vb = 0.6 * thickness * R * Lx * Ly
-    db_l = _draw(rng, R, poly_l, 0.5 * Vb)
-    db_s = _draw(rng, 1.0, poly_s, 0.5 * Vb)
-    xb_l, z = _lattice(db_l, Lx, Ly, 0.0, rng)
-    xb_s, z = _lattice(db_s, Lx, Ly, z, rng)
-    x = np.vstack([xb_l, xb_s])
-    d = np.concatenate([db_l, db_s])
-    t = np.concatenate([np.full(len(db_l), LARGE), np.full(len(db_s), SMALL)])
-    return x, d, t, z
-
-
 def place(scene: Scene) -> Placement:
-    rng = np.random.default_rng(scene.seed)
-    p, R = scene.particles, scene.particles.R
-    flow = scene.flow
-    if isinstance(flow, InclinedPlane):
-        Lx, Ly = flow.Lx * R, flow.Ly * R
-        V = p.mass_per_area * Lx * Ly  # rho_* = 1: mass = volume
-        if p.intruder:
-            d_l = np.array([R])
-            d_s = _draw(rng, 1.0, p.poly_s, V - pi / 6 * R**3)
-        else:
-            d_s = _draw(rng, 1.0, p.poly_s, p.phibar * V)
-            d_l = _draw(rng, R, p.poly_l, (1 - p.phibar) * V)
-        if flow.base == "mixed":
-            xb, db, tb, z = _mixed_base(rng, R, p.poly_l, p.poly_s, Lx, Ly)
-        else:
-            xb, db, tb, z = _layered_base(rng, R, p.poly_l, p.poly_s, Lx, Ly, flow.base_thickness)
-        # the flowing grains (§2.1): small on a layer of large (the paper's start), or large on small
-        order = [(d_l, LARGE), (d_s, SMALL)]
-        if flow.initial_condition == "large_on_top":
-            order.reverse()
-        xs, ds, ts = [xb], [db], [tb]
-        for dv, tv in order:
-            xv, z = _lattice(dv, Lx, Ly, z, rng)
-            xs.append(xv)
-            ds.append(dv)
-            ts.append(np.full(len(dv), tv))
-        x, d, t = np.vstack(xs), np.concatenate(ds), np.concatenate(ts)
-        return Placement(x, d, t, (Lx, Ly, 1.5 * z + 10 * R), len(db))
-    assert isinstance(flow, SimpleShear)
-    Lx, Ly, Lz = flow.Lx * R, flow.Ly * R, flow.Lz * R
-    V = p.solids_fraction * Lx * Ly * Lz
-    d_s = _draw(rng, 1.0, p.poly_s, p.phibar * V)
-    d_l = _draw(rng, R, p.poly_l, (1 - p.phibar) * V)
-    # a loose box (the deck compresses it): large and small lattices interleaved in z, then shuffled in z order
-    x_l, z = _lattice(d_l, Lx, Ly, 0.0, rng)
-    x_s, z = _lattice(d_s, Lx, Ly, z, rng)
-    x = np.vstack([x_l, x_s])
-    d = np.concatenate([d_l, d_s])
-    t = np.concatenate([np.full(len(d_l), LARGE), np.full(len(d_s), SMALL)])
-    return Placement(x, d, t, (Lx, Ly, max(z, Lz)), 0)
+    """The initial placement of ``scene``, by its flow (:meth:`bidiseg.dem.flow.Flow.place`), seeded with its seed.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    Placement
+    """
+    return scene.flow.place(scene, np.random.default_rng(scene.seed))
 
 
 def write_data(pl: Placement, path: Path, triclinic: bool = False) -> None:
-    """LAMMPS data file, atom_style sphere (id type diameter density x y z), written atomically."""
+    """LAMMPS data file, atom_style sphere (id type diameter density x y z), written atomically.
+
+    Parameters
+    ----------
+    pl : Placement
+    path : Path
+    triclinic : bool
+        Declare zero tilt factors (a box that ``fix deform xz`` will tilt).
+    """
     Lx, Ly, Lz = pl.box
     lines = [
         "bidiseg placement",
         "",
         f"{pl.n} atoms",
-        "2 atom types",
+        f"{len(Species)} atom types",
         "",
         f"0 {Lx:.10g} xlo xhi",
         f"0 {Ly:.10g} ylo yhi",

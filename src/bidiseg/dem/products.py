@@ -14,14 +14,31 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__, coarse
+from .. import __version__, coarse, paper
 from .scene import Scene
+from .species import Species
+
+__all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
+           "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
+           "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
+           "merge_series", "run_summary", "compare_runs"]
 
 DZ = 0.1  # profile grid spacing, d^s
 
 
 def read_dump(path: Path) -> dict[str, np.ndarray]:
-    """A LAMMPS ``write_dump custom`` text file -> columns by name (plus the box bounds)."""
+    """A LAMMPS ``write_dump custom`` text file -> columns by name (plus the box bounds).
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    dict
+        One array per column, ``_box`` (3 x 2 bounds as written), ``_step`` (the timestep, if present) and, for a
+        triclinic box, ``_tilt`` (xy, xz, yz).
+    """
     with open(path) as fh:
         lines = fh.readlines()
     i_box = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS"))
@@ -41,6 +58,22 @@ def read_dump(path: Path) -> dict[str, np.ndarray]:
 
 
 def run_info(run_dir: Path) -> tuple[Scene, dict, dict]:
+    """The scene, state and provenance of a finished run.
+
+    Parameters
+    ----------
+    run_dir : Path
+
+    Returns
+    -------
+    tuple
+        (Scene, state.json, provenance.json).
+
+    Raises
+    ------
+    RuntimeError
+        If the run has not finished.
+    """
     scene = Scene.from_spec(json.loads((run_dir / "scene.json").read_text()))
     state = json.loads((run_dir / "state.json").read_text())
     prov = json.loads((run_dir / "provenance.json").read_text())
@@ -49,46 +82,103 @@ def run_info(run_dir: Path) -> tuple[Scene, dict, dict]:
     return scene, state, prov
 
 
+def _require(scene: Scene, product: str, run_dir: Path) -> None:
+    """Raise ValueError unless runs of the scene's kind of flow make ``product`` (:attr:`Flow.products`)."""
+    if product not in scene.flow.products:
+        raise ValueError(f"{run_dir}: {product} is not made from {scene.flow.kind} runs (they make "
+                         f"{', '.join(scene.flow.products)})")
+
+
+def _large(d: dict) -> np.ndarray:
+    """Which grains of a dump are large."""
+    return d["type"] == Species.LARGE
+
+
 def base_top(run_dir: Path) -> float:
     """Height of the top of the frozen base: the 95th percentile of z_i + d_i/2 over the base grains."""
     base = read_dump(run_dir / "dumps" / "base.txt")
     return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
 
 
-def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
-    """Per-sample coarse-grained profiles of one finished chute run, above the base top (c defaults to 0.8 d^l):
-    ``z``, ``profiles`` (coarse.Profile1D per sample), ``u`` (per sample, or empty), the sample times ``t``
-    (from the start of the flow) and the large grains' centre of mass ``z_com`` in each sample (d^s above the
-    base top), and the run's scene, state and base top."""
+def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
+    """A finished run's steady samples, read once: its scene and state, the z origin, the sample dumps and each
+    dump's flowing grains as (z above the origin, diameter, large-grain indicator)."""
     scene, state, _ = run_info(run_dir)
-    R = scene.particles.R
-    c = 0.8 * R if c is None else c
-    z_base = base_top(run_dir)
+    _require(scene, product, run_dir)
     files = sorted((run_dir / "dumps").glob("sample_*.txt"))
     if not files:
         raise RuntimeError(f"{run_dir}: no sample dumps")
-    Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
     dumps = [read_dump(f) for f in files]
+    box = _box_from_dump(dumps[0])
+    z_base = scene.flow.z_origin(run_dir, box)
+    grains = [(d["z"] - z_base, d["diameter"], _large(d).astype(float)) for d in dumps]
+    return {"scene": scene, "state": state, "base_top": z_base, "dumps": dumps, "grains": grains,
+            "Lxy": scene.flow.lateral_box(scene.particles.R, box)}
+
+
+def _averaged(run: dict, z: np.ndarray, c: float) -> coarse.Profile1D:
+    """Phi^s, Phi^l of a run read by :func:`_read_samples` on grid ``z``, averaged over its samples."""
+    Lx, Ly = run["Lxy"]
+    return coarse.time_average([coarse.profile_1d(zi, di, sp, Lx, Ly, z, c) for zi, di, sp in run["grains"]])
+
+
+def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
+    """Per-sample coarse-grained profiles of one finished chute run, above the base top.
+
+    Parameters
+    ----------
+    run_dir : Path
+    c : float, optional
+        Coarse-graining width in d^s; default 0.8 d^l (:func:`bidiseg.paper.c_broad`).
+
+    Returns
+    -------
+    dict
+        ``z``, ``c``, ``profiles`` (coarse.Profile1D per sample), ``u`` (per sample, or empty), the sample times
+        ``t`` (from the start of the flow), the large grains' centre of mass ``z_com`` in each sample (d^s above
+        the base top), ``n_large``, and the run's ``scene``, ``state`` and ``base_top``.
+    """
+    return _profiles_of(_read_samples(Path(run_dir)), c)
+
+
+def _profiles_of(run: dict, c: float | None) -> dict:
+    """:func:`sampled_profiles` of a run already read."""
+    scene, dumps = run["scene"], run["dumps"]
+    R = scene.particles.R
+    c = paper.c_broad(R) if c is None else c
+    z_base = run["base_top"]
+    Lx, Ly = run["Lxy"]
     zmax = float(dumps[0]["z"].max()) - z_base + 3 * c + 2 * R
     z = np.arange(0.0, zmax, DZ)
     profs, us, t, z_com = [], [], [], []
-    for d in dumps:
-        zi = d["z"] - z_base
-        sp = (d["type"] == 2).astype(float)
-        profs.append(coarse.profile_1d(zi, d["diameter"], sp, Lx, Ly, z, c))
+    for d, (zi, diam, sp) in zip(dumps, run["grains"]):
+        profs.append(coarse.profile_1d(zi, diam, sp, Lx, Ly, z, c))
         if "vx" in d:
-            us.append(coarse.velocity_1d(zi, d["diameter"], d["vx"], Lx, Ly, z, c))
-        large = d["type"] == 2
-        m = d["diameter"][large] ** 3
+            us.append(coarse.velocity_1d(zi, diam, d["vx"], Lx, Ly, z, c))
+        large = _large(d)
+        m = diam[large] ** 3
         z_com.append(float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan)
-        t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.settle_time)
+        t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.time_origin())
     return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
-            "scene": scene, "state": state, "base_top": z_base, "n_large": int(np.sum(dumps[0]["type"] == 2))}
+            "scene": scene, "state": run["state"], "base_top": z_base, "n_large": int(np.sum(_large(dumps[0])))}
 
 
 def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dict[str, float]:
     """§2.1 flow checks of one time-averaged run: h, the bulk solids fraction (median Phi over the middle half of
-    the depth, h/4 < z < 3h/4) and the base slip u(0) / u(0.95 h) (the issue's target: <= 0.05)."""
+    the depth, h/4 < z < 3h/4) and the base slip u(0) / u(0.95 h) (the issue's target: <= 0.05).
+
+    Parameters
+    ----------
+    z, Phi, u : ndarray
+        Grid, solids fraction and velocity profile.
+    h : float
+        Flow depth.
+
+    Returns
+    -------
+    dict
+        ``h``, ``bulk_Phi``, ``slip`` (NaN where undefined).
+    """
     z, Phi, u = np.asarray(z), np.asarray(Phi), np.asarray(u)
     mid = (z > h / 4) & (z < 3 * h / 4)
     ok_u = np.isfinite(u)
@@ -100,10 +190,26 @@ def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dic
 
 
 def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
-    """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run (c defaults to 0.8 d^l), with what the
-    steady-state gate needs (each sample's phi_s(z), the large grains' centre of mass and the sample times) and
-    the flow quality (h, bulk Phi, base slip, number of large grains)."""
-    sp = sampled_profiles(run_dir, c)
+    """Time-averaged phi_s(z), Phi(z), u(z) of one finished chute run, with what the steady-state gate needs
+    (each sample's phi_s(z), the large grains' centre of mass and the sample times) and the flow quality (h, bulk
+    Phi, base slip, number of large grains).
+
+    Parameters
+    ----------
+    run_dir : Path
+    c : float, optional
+        Coarse-graining width in d^s; default 0.8 d^l.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    return _chute_profile(_read_samples(Path(run_dir)), c)
+
+
+def _chute_profile(run: dict, c: float | None) -> xr.Dataset:
+    """:func:`chute_profile` of a run already read."""
+    sp = _profiles_of(run, c)
     state, z, c, profs, us = sp["state"], sp["z"], sp["c"], sp["profiles"], sp["u"]
     R = sp["scene"].particles.R
     avg = coarse.time_average(profs)
@@ -131,14 +237,45 @@ def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
     )
 
 
-def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
-    """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance."""
+def _series_infos(run_dirs: list[Path], product: str) -> list[tuple[Scene, dict, dict]]:
+    """run_info of every run of a series, which must share R, theta and tier and make ``product``."""
     infos = [run_info(d) for d in run_dirs]
+    for d, (s, _, _) in zip(run_dirs, infos):
+        _require(s, product, d)
+    s0 = infos[0][0]
+    if any((s.particles.R, s.flow.theta, s.tier) != (s0.particles.R, s0.flow.theta, s0.tier) for s, _, _ in infos):
+        raise ValueError("a series must share R, theta and tier (never mix tiers silently)")
+    return infos
+
+
+def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
+    """Assemble the runs of one (R, theta, tier) into the ``profiles`` schema, with provenance.
+
+    Parameters
+    ----------
+    run_dirs : list of Path
+        Finished chute runs sharing R, theta and tier, one per phibar.
+    c : float, optional
+        Coarse-graining width in d^s; default 0.8 d^l.
+
+    Returns
+    -------
+    xarray.Dataset
+        Profiles on (phibar, z), per-sample data on (phibar, sample, z), per-run attributes as JSON.
+
+    Raises
+    ------
+    ValueError
+        If the runs do not share R, theta and tier.
+    """
+    infos = _series_infos(run_dirs, "profiles")
+    return _assemble(infos, [chute_profile(d, c) for d in run_dirs], c)
+
+
+def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c: float | None) -> xr.Dataset:
+    """:func:`series` from the runs' info and their :func:`chute_profile` datasets (in the same order)."""
     scenes = [i[0] for i in infos]
     R, theta, tier = scenes[0].particles.R, scenes[0].flow.theta, scenes[0].tier
-    if any((s.particles.R, s.flow.theta, s.tier) != (R, theta, tier) for s in scenes):
-        raise ValueError("a series must share R, theta and tier (never mix tiers silently)")
-    profs = [chute_profile(d, c) for d in run_dirs]
     nz = max(len(p.z) for p in profs)
     z = np.arange(nz) * DZ
     order = np.argsort([s.particles.phibar for s in scenes])
@@ -178,7 +315,7 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
          "n_large": ("phibar", per_run("n_large"))},
         coords={"phibar": phibar, "z": z},
         attrs={
-            "R": R, "theta": theta, "c": 0.8 * R if c is None else c, "base_offset": 1.5 * R,
+            "R": R, "theta": theta, "c": paper.c_broad(R) if c is None else c, "base_offset": 1.5 * R,
             "source": "regenerated", "tier": tier,
             "scene": json.dumps({f"{scenes[j].particles.phibar:g}": f"{scenes[j].name}-{scenes[j].key()}" for j in order}),
             "lammps_version": launch[0]["lammps_version"],
@@ -198,7 +335,13 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
 
 
 def make_products(run_dir: Path) -> list[Path]:
-    """Per-run product: the coarse-grained profile, written next to the dumps (profile.nc)."""
+    """Per-run product: the coarse-grained profile, written next to the dumps (profile.nc).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
     ds = chute_profile(Path(run_dir))
     out = Path(run_dir) / "profile.nc"
     tmp = out.with_name(".profile.nc.tmp")
@@ -209,48 +352,55 @@ def make_products(run_dir: Path) -> list[Path]:
 
 #: coarse-graining widths of the figure-19 scan, in units of d^l (log-spaced from 0.02 d^l to 1.2 d^l)
 C_SCAN = np.geomspace(0.02, 1.2, 40)
-C_FINE = 0.2  # d^s, the layer-resolving width (Appendix B)
-
-
-def _averaged_at(run_dir: Path, z: np.ndarray, c: float) -> coarse.Profile1D:
-    """Phi^s, Phi^l on grid ``z`` (above the base top), averaged over a run's steady samples."""
-    scene, _, _ = run_info(run_dir)
-    R, z_base = scene.particles.R, base_top(run_dir)
-    Lx, Ly = scene.flow.Lx * R, scene.flow.Ly * R
-    profs = []
-    for f in sorted((run_dir / "dumps").glob("sample_*.txt")):
-        d = read_dump(f)
-        profs.append(coarse.profile_1d(d["z"] - z_base, d["diameter"], (d["type"] == 2).astype(float), Lx, Ly, z, c))
-    return coarse.time_average(profs)
 
 
 def cgscan(run_dirs: list[Path]) -> xr.Dataset:
     """Figure 19 (Appendix B): for each run of a series, phi^s at mid-depth (z = h/2; the paper takes z = 50 d^s
     in flows about twice as deep as the mini tier's) against the coarse-graining width c, and the fine
-    (c = 0.2 d^s) steady profile that resolves the layers."""
-    infos = [run_info(d) for d in run_dirs]
+    (c = 0.2 d^s, :data:`bidiseg.paper.C_FINE`) steady profile that resolves the layers.
+
+    Each run's dumps are read once, and one run at a time is held in memory.
+
+    Parameters
+    ----------
+    run_dirs : list of Path
+        Finished chute runs sharing R, theta and tier.
+
+    Returns
+    -------
+    xarray.Dataset
+        ``phi_s`` on (phibar, c), ``z_probe`` per phibar, ``phi_s_fine`` on (phibar, z), with the series'
+        provenance.
+    """
+    infos = _series_infos(run_dirs, "cgscan")
     order = np.argsort([i[0].particles.phibar for i in infos])
     R, theta = infos[0][0].particles.R, infos[0][0].flow.theta
     c = C_SCAN * R
-    broad = [chute_profile(run_dirs[j]) for j in order]
-    nz = max(len(p.z) for p in broad)
-    z = np.arange(nz) * DZ
+    broad: dict[int, xr.Dataset] = {}
     scan = np.full((len(order), len(c)), np.nan)
-    fine = np.full((len(order), nz), np.nan)
-    z_probe = np.array([float(p["h"]) / 2 for p in broad])
+    fine_k, z_probe = [], []
     for k, j in enumerate(order):
-        zp = z_probe[k] + np.array([-DZ, 0.0, DZ])
-        scan[k] = [_averaged_at(run_dirs[j], zp, ck).phi_s[1] for ck in c]
-        zk = broad[k].z.values
-        f = _averaged_at(run_dirs[j], zk, C_FINE).phi_s
-        fine[k, : len(zk)] = np.where(zk <= float(broad[k]["h"]), f, np.nan)
-    base = series(run_dirs)
+        run = _read_samples(Path(run_dirs[j]), "cgscan")
+        b = broad[j] = _chute_profile(run, None)
+        h = float(b["h"])
+        z_probe.append(h / 2)
+        zp = h / 2 + np.array([-DZ, 0.0, DZ])
+        scan[k] = [_averaged(run, zp, ck).phi_s[1] for ck in c]
+        zk = b.z.values
+        fine_k.append(np.where(zk <= h, _averaged(run, zk, paper.C_FINE).phi_s, np.nan))
+    nz = max(len(p.z) for p in broad.values())
+    z = np.arange(nz) * DZ
+    fine = np.full((len(order), nz), np.nan)
+    for k, f in enumerate(fine_k):
+        fine[k, : len(f)] = f
+    base = _assemble(infos, [broad[j] for j in range(len(run_dirs))], None)
     attrs = {a: base.attrs[a] for a in ("source", "tier", "scene", "lammps_version", "deck_hash", "seeds", "ranks",
                                         "threads", "bidiseg_version", "note")}
     return xr.Dataset(
-        {"phi_s": (("phibar", "c"), scan), "z_probe": ("phibar", z_probe), "phi_s_fine": (("phibar", "z"), fine)},
+        {"phi_s": (("phibar", "c"), scan), "z_probe": ("phibar", np.array(z_probe)),
+         "phi_s_fine": (("phibar", "z"), fine)},
         coords={"phibar": base.phibar.values, "c": c, "z": z},
-        attrs=attrs | {"R": R, "theta": theta, "c_fine": C_FINE,
+        attrs=attrs | {"R": R, "theta": theta, "c_fine": paper.C_FINE,
                        "title": f"phi_s against coarse-graining width, R = {R:g}, theta = {theta:g} deg"},
     )
 
@@ -273,33 +423,44 @@ def _frames(run_dir: Path, scene: Scene) -> list[Path]:
 
 
 def snapshots(run_dir: Path) -> xr.Dataset:
-    """Particle positions of a chute run for renders (figures 3, 5, 12, 18): the last steady sample and, for a
-    run with space-time output, transient frames; z is measured from the top of the frozen base."""
+    """Particle positions for renders (figures 3, 5, 8, 12, 18): the last steady sample and, for a run with
+    space-time output, transient frames; z is measured from the flow's z origin (a chute: the top of the frozen
+    base; a shear box: its bottom) and t from the start of the flow.
+
+    Parameters
+    ----------
+    run_dir : Path
+
+    Returns
+    -------
+    xarray.Dataset
+        x, y, z, d and species (1 = large) on (frame, particle), t per frame.
+    """
     run_dir = Path(run_dir)
     scene, _, prov = run_info(run_dir)
-    chute = scene.flow.kind == "inclined_plane"
+    _require(scene, "snapshots", run_dir)
     dumps = [read_dump(f) for f in _frames(run_dir, scene)]
-    z_base = base_top(run_dir) if chute else float(dumps[-1]["_box"][2, 0])
+    box = _box_from_dump(dumps[-1])
+    z_base = float(scene.flow.z_origin(run_dir, box))
     n = len(dumps[0]["x"])
     if any(len(d["x"]) != n for d in dumps):
         raise RuntimeError(f"{run_dir}: the number of flowing grains changed between frames")
-    t0 = scene.flow.settle_time if chute else 0.0
+    t0 = scene.flow.time_origin()
     t = np.array([d["_step"] * scene.contact.dt - t0 for d in dumps])
 
     def stack(key: str, shift: float = 0.0) -> np.ndarray:
         return np.array([d[key] - shift for d in dumps], dtype=np.float32)
 
     R = scene.particles.R
-    Lx, Ly = (scene.flow.Lx * R, scene.flow.Ly * R) if chute else (_box_from_dump(dumps[-1])["Lx"],
-                                                                   _box_from_dump(dumps[-1])["Ly"])
+    Lx, Ly = scene.flow.lateral_box(R, box)
     return xr.Dataset(
         {"x": (("frame", "particle"), stack("x")), "y": (("frame", "particle"), stack("y")),
          "z": (("frame", "particle"), stack("z", z_base)), "d": (("frame", "particle"), stack("diameter")),
-         "species": (("frame", "particle"), np.array([d["type"] == 2 for d in dumps], dtype=np.int8))},
+         "species": (("frame", "particle"), np.array([_large(d) for d in dumps], dtype=np.int8))},
         coords={"t": ("frame", t)},
         attrs=_provenance(scene, prov["launches"][-1]) | {
             "R": R, "Lx": Lx, "Ly": Ly, "phibar": scene.particles.phibar, "z_origin": z_base,
-            "title": f"particle snapshots of {scene.name}"} | ({"theta": scene.flow.theta} if chute else {}),
+            "title": f"particle snapshots of {scene.name}"} | scene.flow.product_attrs(),
     )
 
 
@@ -316,27 +477,38 @@ def _box_from_dump(d: dict) -> dict:
             "xlo": xlo, "ylo": ylo, "zlo": b[2, 0]}
 
 
-def spacetime(run_dir: Path, c: float = 0.2) -> xr.Dataset:
+def spacetime(run_dir: Path, c: float = paper.C_FINE) -> xr.Dataset:
     """phi_s(t, z) and u(t, z) at fine coarse-graining (figures 5-7) from the space-time dumps of a run
-    (chute: spacetime_*.txt during the flow; shear: sample_*.txt)."""
+    (chute: spacetime_*.txt during the flow; shear: sample_*.txt).
+
+    Parameters
+    ----------
+    run_dir : Path
+    c : float
+        Coarse-graining width in d^s (default 0.2 d^s, :data:`bidiseg.paper.C_FINE`).
+
+    Returns
+    -------
+    xarray.Dataset
+        phi_s and u on (t, z); z from the flow's z origin, t counted in the flow's dump interval.
+    """
     scene, state, prov = run_info(run_dir)
+    _require(scene, "spacetime", run_dir)
     R = scene.particles.R
     files = sorted((run_dir / "dumps").glob("spacetime_*.txt")) or sorted((run_dir / "dumps").glob("sample_*.txt"))
     if not files:
         raise RuntimeError(f"{run_dir}: no space-time dumps (the scene did not request them)")
     first = read_dump(files[0])
     box = _box_from_dump(first)
-    chute = scene.flow.kind == "inclined_plane"
-    z0 = base_top(run_dir) if chute else box["zlo"]
-    ztop = (first["z"].max() - z0 + 3 * c + 1) if chute else box["Lz"]
-    z = np.arange(0.0, ztop, DZ)
-    every = scene.outputs.spacetime_every if chute else scene.outputs.sample_every
+    z0 = scene.flow.z_origin(run_dir, box)
+    z = np.arange(0.0, scene.flow.spacetime_top(first, z0, c, box), DZ)
+    every = scene.flow.spacetime_every(scene.outputs)
     t = (np.arange(len(files)) + 1) * every
     phi, u = [], []
     for f in files:
         dd = read_dump(f)
         zi = dd["z"] - z0
-        sp = (dd["type"] == 2).astype(float)
+        sp = _large(dd).astype(float)
         p = coarse.profile_1d(zi, dd["diameter"], sp, box["Lx"], box["Ly"], z, c)
         phi.append(p.phi_s)
         u.append(coarse.velocity_1d(zi, dd["diameter"], dd["vx"], box["Lx"], box["Ly"], z, c) if "vx" in dd
@@ -354,19 +526,48 @@ RDF_WINDOW, RDF_EARLY_END = 14.0, 22.0
 
 
 def default_rdf_windows(strain: np.ndarray) -> tuple[tuple[float, float], ...]:
-    """An early window ending at strain 22 (unlayered in the paper) and the run's last 14 strain units."""
+    """An early window ending at strain 22 (unlayered in the paper) and the run's last 14 strain units.
+
+    Parameters
+    ----------
+    strain : ndarray
+        The strain of each snapshot, increasing.
+
+    Returns
+    -------
+    tuple of (float, float)
+        One or two (start, end) windows; one when the run is too short for them not to overlap.
+    """
     end = float(strain[-1])
     early = (max(float(strain[0]), RDF_EARLY_END - RDF_WINDOW), min(RDF_EARLY_END, end))
     late = (max(float(strain[0]), end - RDF_WINDOW), end)
     return (early, late) if late[0] > early[1] else (late,)
 
 
-def field2d(run_dir: Path, c: float = 0.2, strain_window: float = 25.0) -> xr.Dataset:
+def field2d(run_dir: Path, c: float = paper.C_FINE, strain_window: float = 25.0) -> xr.Dataset:
     """phi_s(y, z) of a Lees–Edwards run (B3, B4), averaged over the snapshots of its last ``strain_window``
-    (figure 8b: c = 0.2 d^s; the paper averages 50 frames over 25 / gammadot)."""
+    (figure 8b: c = 0.2 d^s; the paper averages 50 frames over 25 / gammadot).
+
+    Parameters
+    ----------
+    run_dir : Path
+    c : float
+        Coarse-graining width in d^s.
+    strain_window : float
+        Strain over which snapshots are averaged (at least one snapshot).
+
+    Returns
+    -------
+    xarray.Dataset
+        phi_s on (y, z).
+
+    Raises
+    ------
+    ValueError
+        For a run whose kind of flow makes no field2d (a chute).
+    """
     scene, _, prov = run_info(run_dir)
-    if scene.flow.kind != "simple_shear":
-        raise ValueError(f"{run_dir}: field2d is made from Lees–Edwards runs")
+    _require(scene, "field2d", run_dir)
     files = sorted((run_dir / "dumps").glob("sample_*.txt"))
     every = scene.outputs.sample_every * scene.flow.gammadot
     keep = files[-max(1, int(round(strain_window / every))):]
@@ -378,7 +579,7 @@ def field2d(run_dir: Path, c: float = 0.2, strain_window: float = 25.0) -> xr.Da
         d = read_dump(f)
         b = _box_from_dump(d)
         yi = np.mod(d["y"] - b["ylo"], b["Ly"])
-        a, bb = coarse.field_2d(yi, d["z"] - b["zlo"], d["diameter"], (d["type"] == 2).astype(float), b["Lx"], b["Ly"],
+        a, bb = coarse.field_2d(yi, d["z"] - b["zlo"], d["diameter"], _large(d).astype(float), b["Lx"], b["Ly"],
                                 y, z, c)
         Ps += a
         Pl += bb
@@ -394,10 +595,25 @@ def field2d(run_dir: Path, c: float = 0.2, strain_window: float = 25.0) -> xr.Da
 
 def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, float], ...] | None = None) -> xr.Dataset:
     """Large-pair g(r) (3.1) of a shear run, time-averaged over its snapshots (the paper: 29 over 14/gammadot),
-    one ``state`` per strain window."""
+    one ``state`` per strain window.
+
+    Parameters
+    ----------
+    run_dir : Path
+    dr : float
+        Bin width in d^s.
+    windows : tuple of (float, float), optional
+        Strain windows; default :func:`default_rdf_windows`.
+
+    Returns
+    -------
+    xarray.Dataset
+        g on (state, r).
+    """
     from .. import rdf as rdf_mod
 
     scene, state, prov = run_info(run_dir)
+    _require(scene, "rdf", run_dir)
     files = sorted((run_dir / "dumps").glob("sample_*.txt"))
     if not files:
         raise RuntimeError(f"{run_dir}: no snapshots")
@@ -412,7 +628,7 @@ def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, flo
         for f in sel:
             d = read_dump(f)
             box = _box_from_dump(d)
-            large = d["type"] == 2
+            large = _large(d)
             frames.append(rdf_mod.wrap(np.column_stack([d["x"][large], d["y"][large], d["z"][large]]), box))
             boxes.append(box)
         r_max = min(min(b["Lx"], b["Ly"], b["Lz"]) for b in boxes) / 2 * 0.999

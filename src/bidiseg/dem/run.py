@@ -12,22 +12,33 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
-from .scene import InclinedPlane, Scene
+from .scene import Scene
+
+__all__ = ["run_dir", "expected_time", "state", "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
+    """The run directory of ``scene`` under ``root``: ``<name>-<tier>-<key>``."""
     return Path(root) / f"{scene.name}-{scene.tier}-{scene.key()}"
 
 
 def expected_time(scene: Scene) -> float:
-    """Upper bound of the simulated time (settle + t_max + sampling), for the progress bar."""
-    o = scene.outputs
-    if isinstance(scene.flow, InclinedPlane):
-        return scene.flow.settle_time + scene.steady.t_max + o.n_samples * o.sample_every
-    return scene.flow.compress_time + scene.steady.t_max
+    """Upper bound of the simulated time of a run, for the progress bar (:meth:`Flow.expected_time`: for a chute
+    settle + t_max + sampling, for a shear box compress + t_max).
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    float
+    """
+    return scene.flow.expected_time(scene)
 
 
 def state(scene: Scene, root: Path) -> dict | None:
+    """The run's ``state.json``, or None before its worker first saved."""
     p = run_dir(scene, root) / "state.json"
     return json.loads(p.read_text()) if p.exists() else None
 

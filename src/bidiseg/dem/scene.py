@@ -1,7 +1,8 @@
 """Declarative DEM scenes, composed of effects (§2.1, §3.2, Appendix A).
 
-A :class:`Scene` is one flow effect (:class:`InclinedPlane` or :class:`SimpleShear`), one
-:class:`ParticleSet`, one :class:`Contact` law and the :class:`Outputs` it asks for.  The LAMMPS deck
+A :class:`Scene` is one flow effect (a :class:`~bidiseg.dem.flow.Flow`: :class:`InclinedPlane` or
+:class:`SimpleShear`, found by kind in the flow registry), one :class:`ParticleSet`, one :class:`Contact` law and
+the :class:`Outputs` it asks for.  The LAMMPS deck
 (:mod:`.deck`) is assembled from these and nothing else: a scene that asks for no velocity dumps none; a
 simple-shear scene has no gravity and no base.  Units: d^s = 1, rho_* = 1, g = 1 (time in (d^s/g)^1/2);
 simple shear uses gammadot = 1 (time in 1/gammadot).
@@ -14,57 +15,13 @@ import json
 from dataclasses import asdict, dataclass, field
 from math import log, pi
 
-BASES = ("layered", "mixed")
-INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
+from .flow import Flow
+from .flows.inclined_plane import BASES, INITIAL_CONDITIONS, InclinedPlane
+from .flows.simple_shear import SimpleShear
+from .species import Species, sphere_mass
 
-#: Fields added after runs were archived: left out of the spec (and so of the key) while they hold their default,
-#: so every existing scene keeps its key (tests/data/scene_keys.json freezes them).
-_KEYLESS_DEFAULTS: dict[str, dict[str, object]] = {
-    "flow": {"base": "layered", "initial_condition": "small_on_top", "settle_damping": 0.0},
-}
-
-
-@dataclass(frozen=True)
-class InclinedPlane:
-    """Gravity at angle theta to the slope normal; periodic in x (down-slope) and y; a rough frozen base."""
-
-    theta: float = 25.0  # degrees
-    Lx: float = 12.0  # in d^l
-    Ly: float = 8.0  # in d^l
-    base_thickness: float = 2.0  # frozen settled mixture, in d^l (a thin base lets the flow accelerate)
-    settle_time: float = 30.0
-    # 0 = start at rest (the paper).  > 0: seed a Bagnold profile u = u0 (1 - (1 - z/h)^(3/2)) when the slope
-    # tilts, to shorten the spin-up (the steady state does not depend on the initial condition, §2.1)
-    initial_surface_velocity: float = 0.0
-    kind: str = "inclined_plane"
-    # "layered" (the mini-era base: a large-grain lattice with small grains settled on it, base_thickness d^l) or
-    # "mixed" (§2.1: one frozen monolayer of large grains with its gaps filled by frozen small grains, so the base
-    # is rough at both scales and small grains of the flow cannot enter it)
-    base: str = "layered"
-    # §2.1: "small_on_top" (a layer of small grains on a layer of large ones, the paper's) or "large_on_top" (the
-    # paper's check that the steady state does not depend on the start)
-    initial_condition: str = "small_on_top"
-    # viscous drag rate (1/time, force = -rate * m * v) while settling, so a paper-depth column lands at its terminal
-    # speed g/rate instead of ~(2 g H)^1/2: a 250 d^s fall at t_c = 0.04 pushed base grains through the wall
-    settle_damping: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.base not in BASES:
-            raise ValueError(f"base must be one of {BASES}, got {self.base!r}")
-        if self.initial_condition not in INITIAL_CONDITIONS:
-            raise ValueError(f"initial_condition must be one of {INITIAL_CONDITIONS}, got {self.initial_condition!r}")
-
-
-@dataclass(frozen=True)
-class SimpleShear:
-    """Lees–Edwards simple shear u = (gammadot z, 0, 0): fix deform xz erate, fully periodic, no gravity, no walls."""
-
-    gammadot: float = 1.0
-    Lx: float = 48.0  # in d^l
-    Ly: float = 10.0
-    Lz: float = 12.0
-    compress_time: float = 5.0  # in 1/gammadot: shrink the loose placement to Phi before shearing
-    kind: str = "simple_shear"
+__all__ = ["Scene", "ParticleSet", "Contact", "Outputs", "Steady", "Flow", "InclinedPlane", "SimpleShear", "BASES",
+           "INITIAL_CONDITIONS"]
 
 
 @dataclass(frozen=True)
@@ -96,7 +53,11 @@ class ParticleSet:
 class Contact:
     """Linear spring–dashpot with static friction (§2.1): fixed binary collision time t_c and restitution e
     for every species pair (k_n from the pair's reduced mass), k_t = 2/7 k_n, gamma_t = gamma_n / 2, mu = 0.5,
-    dt = t_c / 50; ``synchronized_verlet`` (arXiv 2410.14798) for large size ratios."""
+    dt = t_c / 50; ``synchronized_verlet`` (arXiv 2410.14798) for large size ratios.
+
+    The contact renders its own LAMMPS text: :meth:`pair_commands` (``pair_style granular`` and one ``pair_coeff``
+    per species pair) and :meth:`wall_command` (a ``wall/gran`` fix with the same law).
+    """
 
     t_c: float = 0.005
     e: float = 0.8
@@ -108,6 +69,7 @@ class Contact:
 
     @property
     def dt(self) -> float:
+        """The time step t_c / steps_per_tc."""
         return self.t_c / self.steps_per_tc
 
     @property
@@ -118,6 +80,58 @@ class Contact:
     def k_n(self, m_eff: float) -> float:
         """Normal stiffness giving collision time t_c at reduced mass m_eff: m_eff (pi^2 + ln^2 e) / t_c^2."""
         return m_eff * (pi**2 + log(self.e) ** 2) / self.t_c**2
+
+    def granular_model(self, m_eff: float) -> str:
+        """The ``granular`` model words for reduced mass ``m_eff``: hooke normal, linear_history tangential,
+        mass_velocity damping (shared by the pair style and the wall).
+
+        Parameters
+        ----------
+        m_eff : float
+            Reduced mass of the contact (the particle's own mass for a wall).
+
+        Returns
+        -------
+        str
+        """
+        kn = self.k_n(m_eff)
+        return (f"hooke {kn:.10g} {self.eta_n0:.10g} tangential linear_history "
+                f"{self.kt_over_kn * kn:.10g} {self.gt_over_gn:.10g} {self.mu:.10g} damping mass_velocity")
+
+    def pair_commands(self, R: float) -> list[str]:
+        """``pair_style granular`` and a ``pair_coeff`` per species pair, k_n from the pair's mean-size masses.
+
+        Parameters
+        ----------
+        R : float
+            Size ratio d^l / d^s (d^s = 1, rho_* = 1).
+
+        Returns
+        -------
+        list of str
+        """
+        m = {sp: sphere_mass(sp.diameter(R)) for sp in Species}
+        sync = " synchronized_verlet" if self.synchronized_verlet else ""
+        cmds = ["pair_style granular"]
+        for i, j in ((Species.SMALL, Species.SMALL), (Species.SMALL, Species.LARGE), (Species.LARGE, Species.LARGE)):
+            m_eff = m[i] * m[j] / (m[i] + m[j])
+            cmds.append(f"pair_coeff {i:d} {j:d} {self.granular_model(m_eff)}{sync}")
+        return cmds
+
+    def wall_command(self, group: str = "all") -> str:
+        """A flat frictional wall at z = 0 acting on ``group``, with m_eff the mass of a small grain.
+
+        Parameters
+        ----------
+        group : str
+            LAMMPS group the wall acts on.
+
+        Returns
+        -------
+        str
+            The ``fix wall ... wall/gran granular ... zplane 0.0 NULL`` command.
+        """
+        return f"fix wall {group} wall/gran granular {self.granular_model(sphere_mass(1.0))} zplane 0.0 NULL"
 
 
 @dataclass(frozen=True)
@@ -148,8 +162,26 @@ class Steady:
 
 @dataclass(frozen=True)
 class Scene:
+    """One DEM run, declared: its flow, particles, contact law, outputs and steady-state detection.
+
+    Parameters
+    ----------
+    name : str
+        Run name (e.g. ``chute_R6_phi0.5_th25``).
+    flow : Flow
+        The flow effect; its kind is looked up in the flow registry when a spec is read back.
+    particles : ParticleSet
+    contact : Contact
+    outputs : Outputs
+    steady : Steady
+    tier : str
+        Fidelity tier (:mod:`.catalogue`).
+    seed : int
+        Placement seed.
+    """
+
     name: str
-    flow: InclinedPlane | SimpleShear
+    flow: Flow
     particles: ParticleSet
     contact: Contact = field(default_factory=Contact)
     outputs: Outputs = field(default_factory=Outputs)
@@ -158,35 +190,50 @@ class Scene:
     seed: int = 1
 
     def __post_init__(self) -> None:
-        if isinstance(self.flow, SimpleShear) and self.particles.solids_fraction is None:
-            raise ValueError("a simple-shear scene needs particles.solids_fraction")
-        if isinstance(self.flow, InclinedPlane) and self.particles.mass_per_area is None:
-            raise ValueError("an inclined-plane scene needs particles.mass_per_area")
+        if not isinstance(self.flow, Flow):
+            raise TypeError(f"flow must be a Flow (one of {Flow.registered()}), got {type(self.flow).__name__}")
+        self.flow.check(self.particles)
 
     def spec(self) -> dict:
         """The canonical, JSON-serialisable description (what the content hash is taken of).
 
-        Fields in ``_KEYLESS_DEFAULTS`` are omitted while they hold their default value."""
+        The flow's ``keyless_defaults`` are omitted while they hold their default value (:meth:`Flow.spec`), so
+        fields added after runs were archived keep every existing key (tests/data/scene_keys.json freezes them).
+
+        Returns
+        -------
+        dict
+        """
         spec = asdict(self)
-        for part, defaults in _KEYLESS_DEFAULTS.items():
-            for k, v in defaults.items():
-                if spec[part].get(k, v) == v:
-                    spec[part].pop(k, None)
+        spec["flow"] = self.flow.spec()
         return spec
 
     def key(self) -> str:
+        """The content key: the first 16 hex digits of the sha256 of the canonical spec JSON."""
         blob = json.dumps(self.spec(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
     @classmethod
     def from_spec(cls, spec: dict) -> Scene:
-        kinds = {"inclined_plane": InclinedPlane, "simple_shear": SimpleShear}
-        if spec["flow"].get("kind") not in kinds:
-            raise ValueError(f"unknown flow kind {spec['flow'].get('kind')!r}; expected one of {sorted(kinds)}")
-        flow_cls = kinds[spec["flow"]["kind"]]
+        """The scene a spec describes (the inverse of :meth:`spec`).
+
+        Parameters
+        ----------
+        spec : dict
+            As written to a run directory's ``scene.json``.
+
+        Returns
+        -------
+        Scene
+
+        Raises
+        ------
+        ValueError
+            If the flow kind is unknown (the message names it and the known kinds) or a value is invalid.
+        """
         return cls(
             name=spec["name"],
-            flow=flow_cls(**spec["flow"]),
+            flow=Flow.from_spec(spec["flow"]),
             particles=ParticleSet(**spec["particles"]),
             contact=Contact(**spec["contact"]),
             outputs=Outputs(**spec["outputs"]),

@@ -4,8 +4,9 @@
 directory holds ``scene.json``; the worker writes ``placement.data``, ``restart.bin`` + ``state.json`` after
 every chunk (temp name, then rename: an interrupt never leaves a partial restart), dumps under ``dumps/``
 and one JSON progress line per chunk on stdout.  Started again after an interrupt, it resumes from the last
-restart.  Stages: inclined plane = settle -> flow (until steady or t_max) -> sample; simple shear =
-compress -> shear (for the requested strain) with snapshots.
+restart.  The scene's flow drives its own stages (:meth:`bidiseg.dem.flow.Flow.run`; inclined plane = settle ->
+flow (until steady or t_max) -> sample; simple shear = compress -> shear (for the requested strain) with
+snapshots) with the primitives here: commands, chunked runs, saves, dumps, progress lines.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ import numpy as np
 from . import deck, place
 from .checkpoint import file_sha256, verify_restart
 from .engine import preload_mpi
-from .scene import InclinedPlane, Scene
+from .scene import Scene
+
+__all__ = ["Worker", "main"]
 
 
 def _atomic_json(path: Path, obj: dict) -> None:
@@ -32,6 +35,16 @@ def _atomic_json(path: Path, obj: dict) -> None:
 
 
 class Worker:
+    """One scene's LAMMPS instance in its run directory.
+
+    Parameters
+    ----------
+    run_dir : Path
+        Holds ``scene.json``; the worker writes its placement, restarts, state and dumps there.
+    threads : int
+        OpenMP threads (the ``omp`` suffix when > 1).
+    """
+
     def __init__(self, run_dir: Path, threads: int = 1):
         self.dir = run_dir
         self.scene = Scene.from_spec(json.loads((run_dir / "scene.json").read_text()))
@@ -106,63 +119,17 @@ class Worker:
             return False
         pl = place.place(self.scene)
         if self.rank == 0:
-            place.write_data(pl, self.dir / "placement.data", triclinic=not isinstance(self.scene.flow, InclinedPlane))
+            place.write_data(pl, self.dir / "placement.data", triclinic=self.scene.flow.triclinic)
         self.lmp.command("variable dummy equal 0")  # barrier-free sync point before read_data
         self.cmds(deck.setup_commands(self.scene, str(self.dir / "placement.data")))
-        self.state = {"stage": "settle" if isinstance(self.scene.flow, InclinedPlane) else "compress",
+        self.state = {"stage": self.scene.flow.stages[0],
                       "n_base": pl.n_base, "n_atoms": pl.n, "history": [], "samples": 0, "spacetime": 0,
                       "stage_start": 0.0, "wall": 0.0, "box": list(pl.box)}
         return True
 
-    def run_chute(self, fresh: bool) -> None:
-        sc, st = self.scene, self.state
-        self.cmds(deck.chute_groups(st["n_base"]))
-        n_flow = st["n_atoms"] - st["n_base"]
-        first = True
-        if st["stage"] == "settle":
-            self.cmds(deck.settle_commands(sc))
-            while self.time() < sc.flow.settle_time - 1e-9:
-                wall = self.run_for(min(self.chunk, sc.flow.settle_time - self.time()), first)
-                first = False
-                st["wall"] += wall
-                self.save()
-                self.progress(wall, st["n_atoms"] * self.chunk / self.dt)
-            st["stage"], st["stage_start"] = "flow", self.time()
-            self.cmds(deck.flow_commands(sc, fresh=True))
-        else:
-            self.cmds(deck.flow_commands(sc, fresh=False))
-        while st["stage"] == "flow":
-            wall = self.run_for(self.chunk, first)
-            first = False
-            st["wall"] += wall
-            t = self.time()
-            vx = float(self.lmp.extract_variable("vx"))
-            com = float(self.lmp.extract_variable("comL"))
-            st["history"].append([t, vx, com])
-            if sc.outputs.spacetime and t - st["stage_start"] >= (st["spacetime"] + 1) * sc.outputs.spacetime_every - 1e-9:
-                self.dump(f"spacetime_{st['spacetime']:05d}", "flow", sc.outputs.velocity)
-                st["spacetime"] += 1
-            if self._steady(t) or t - st["stage_start"] >= sc.steady.t_max:
-                st["steady_at"] = t if self._steady(t) else None
-                st["stage"], st["stage_start"] = "sample", t
-            self.save()
-            self.progress(wall, n_flow * self.chunk / self.dt)
-        self.dump("base", "base", False)
-        while st["stage"] == "sample":
-            wall = self.run_for(self.chunk, first)
-            first = False
-            st["wall"] += wall
-            t = self.time()
-            if t - st["stage_start"] >= (st["samples"] + 1) * sc.outputs.sample_every - 1e-9:
-                self.dump(f"sample_{st['samples']:03d}", "flow", sc.outputs.velocity)
-                st["samples"] += 1
-                if st["samples"] >= sc.outputs.n_samples:
-                    st["stage"] = "done"
-            self.save()
-            self.progress(wall, n_flow * self.chunk / self.dt)
-
-    def _steady(self, t: float) -> bool:
-        """Plateau: means over the last two windows differ by < rel_velocity (velocity) and < com d^l (COM)."""
+    def steady_reached(self, t: float) -> bool:
+        """Plateau of ``state["history"]`` ([t, vx, com] rows): the means over the last two windows differ by
+        < rel_velocity (velocity) and < com d^l (the large grains' centre of mass)."""
         s = self.scene.steady
         h = np.array(self.state["history"])
         t0 = self.state["stage_start"]
@@ -174,40 +141,11 @@ class Worker:
         c1, c0 = h[w1, 2].mean(), h[w0, 2].mean()
         return abs(v1 - v0) <= s.rel_velocity * abs(v1) and abs(c1 - c0) <= s.com * self.scene.particles.R
 
-    def run_shear(self, fresh: bool) -> None:
-        sc, st = self.scene, self.state
-        R = sc.particles.R
-        target = (sc.flow.Lx * R, sc.flow.Ly * R, sc.flow.Lz * R)
-        first = True
-        if st["stage"] == "compress":
-            self.cmds(deck.compress_commands(sc, target))
-            wall = self.run_for(sc.flow.compress_time, first)
-            first = False
-            st["wall"] += wall
-            st["stage"], st["stage_start"] = "shear", self.time()
-            self.cmds(deck.shear_commands(sc, fresh=True))
-            self.save()
-        else:
-            self.cmds(deck.shear_commands(sc, fresh=False))
-        strain_total = sc.steady.t_max * sc.flow.gammadot
-        while st["stage"] == "shear":
-            wall = self.run_for(self.chunk, first)
-            first = False
-            st["wall"] += wall
-            t = self.time() - st["stage_start"]
-            if t >= (st["samples"] + 1) * sc.outputs.sample_every - 1e-9:
-                self.dump(f"sample_{st['samples']:03d}", "all", sc.outputs.velocity)
-                st["samples"] += 1
-            if t * sc.flow.gammadot >= strain_total - 1e-9:
-                st["stage"] = "done"
-            st["natoms_now"] = int(self.lmp.get_natoms())
-            self.save()
-            self.progress(wall, st["n_atoms"] * self.chunk / self.dt)
-
     def run(self) -> None:
+        """Start or resume, let the flow run its stages to ``done``, record the ranks and threads."""
         fresh = self.start()
         if self.state["stage"] != "done":
-            (self.run_chute if isinstance(self.scene.flow, InclinedPlane) else self.run_shear)(fresh)
+            self.scene.flow.run(self, fresh)
         if self.rank == 0:
             self.state["ranks"], self.state["threads"] = self.nprocs, self.threads
             _atomic_json(self.state_path, self.state)
