@@ -198,3 +198,16 @@ def test_fits_leave_out_exactly_the_runs_the_steady_gate_refuses(tmp_path):
     assert "phi_s_samples" not in legacy.data_vars
     excluded, gate = graph.fit_exclusions(legacy, "mini")
     assert gate is None and set(excluded) == set(catalogue.deviations("mini", 3, 25))
+
+
+def test_the_tc_comparison_rejects_a_different_state(tmp_path):
+    """compare_runs (the deep tier's t_c test): two samplings of one state are converged; large grains 15 d^s higher
+    (the null: a different segregated state) are not, nor is a change of bulk Phi >= 0.01 alone."""
+    a = products.run_summary(_fake_run(tmp_path / "a", "small_on_top", seed=1))
+    b = products.run_summary(_fake_run(tmp_path / "b", "small_on_top", seed=2))
+    lifted = products.run_summary(_fake_run(tmp_path / "c", "small_on_top", large_lift=15.0, seed=2))
+    assert products.compare_runs(a, b)["converged"]
+    cmp = products.compare_runs(a, lifted)
+    assert not cmp["agree"] and not cmp["converged"] and cmp["chi"] > 2
+    denser = dict(b, bulk_Phi=b["bulk_Phi"] + catalogue.TC_BULK_PHI_TOL)
+    assert products.compare_runs(a, denser)["agree"] and not products.compare_runs(a, denser)["converged"]

@@ -149,9 +149,10 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
         return list(dict.fromkeys(sc for n in inputs(need) for sc in scenes_for(n, tier)))
     cat = catalogue.catalogue(tier)
     s = need.sel
-    if need.dataset in SERIES:
+    if need.dataset in SERIES:  # the figure-19 scan is of the paper's start (small on top, §2.1) only
         return [sc for sc in cat.values() if sc.name.startswith("chute") and not sc.particles.intruder
-                and sc.particles.R == s["R"] and sc.flow.theta == s["theta"]]
+                and sc.particles.R == s["R"] and sc.flow.theta == s["theta"]
+                and (need.dataset == "profiles" or sc.flow.initial_condition == "small_on_top")]
     if need.dataset in ("spacetime", "snapshots") and "theta" in s:
         which = "intruder" if s.get("intruder") else f"phi{s['phibar']:g}"
         name = f"chute_R{s['R']:g}_{which}_th{s['theta']:g}"

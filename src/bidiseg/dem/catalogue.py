@@ -120,6 +120,8 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
 TC_PAIR_TC = (0.04, 0.02, 0.01)
 TC_PAIR_WINDOW = 300.0
 TC_PAIR_SAMPLES = (10, 20.0)
+#: t_c is converged when halving it changes the bulk Phi by less than this (and phi^s by less than its noise)
+TC_BULK_PHI_TOL = 0.01
 
 
 def tc_pair(t_c: float) -> S.Scene:

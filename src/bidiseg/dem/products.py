@@ -540,6 +540,8 @@ def cgscan(run_dirs: list[Path]) -> xr.Dataset:
         provenance.
     """
     infos = _series_infos(run_dirs, "cgscan")
+    if len({i[0].flow.initial_condition for i in infos}) > 1:
+        raise ValueError("a cgscan is of one start (small on top, §2.1): pass only those runs")
     order = np.argsort([i[0].particles.phibar for i in infos])
     R, theta = infos[0][0].particles.R, infos[0][0].flow.theta
     c = C_SCAN * R
@@ -916,12 +918,36 @@ def run_summary(run_dir: Path, c: float | None = None) -> dict:
     return out | {k: p.attrs[k] for k in ("name", "wall_seconds", "n_atoms", "t_c", "steady_at")}
 
 
-def compare_runs(a: dict, b: dict) -> dict:
-    """Two run summaries (:func:`run_summary`) on their common z grid: |delta bulk Phi| and the agreement of their
-    time-averaged phi^s against the sampling noise (bidiseg.steadiness.agreement)."""
-    from .. import steadiness
+def compare_runs(a: dict | xr.Dataset, b: dict | xr.Dataset) -> dict:
+    """Two runs on their common z grid: the change of bulk Phi and the agreement of their time-averaged phi^s
+    against the sampling noise (bidiseg.steadiness.agreement); the deep tier's t_c test (issue 13).
 
+    Parameters
+    ----------
+    a, b : dict or xarray.Dataset
+        Run summaries (:func:`run_summary`) or ``tcrun`` datasets (:func:`tc_run`).
+
+    Returns
+    -------
+    dict
+        ``delta_bulk_Phi`` (absolute), ``max_abs_delta_phi_s``, ``rms_delta_phi_s``, ``noise``, ``chi``, ``agree``
+        (chi <= K_SIGMA) and ``converged``: the change of bulk Phi below catalogue.TC_BULK_PHI_TOL and the
+        profiles agreeing.
+    """
+    from .. import steadiness
+    from .catalogue import TC_BULK_PHI_TOL
+
+    a, b = _as_summary(a), _as_summary(b)
     n = min(len(a["z"]), len(b["z"]))
     ag = steadiness.agreement(a["phi_s_samples"][:, :n], b["phi_s_samples"][:, :n])
-    return {"delta_bulk_Phi": abs(a["bulk_Phi"] - b["bulk_Phi"]), "max_abs_delta_phi_s": ag.max_abs_diff,
-            "rms_delta_phi_s": ag.rms_diff, "noise": ag.noise, "chi": ag.chi, "agree": ag.agree}
+    d_Phi = abs(a["bulk_Phi"] - b["bulk_Phi"])
+    return {"delta_bulk_Phi": d_Phi, "max_abs_delta_phi_s": ag.max_abs_diff, "rms_delta_phi_s": ag.rms_diff,
+            "noise": ag.noise, "chi": ag.chi, "agree": ag.agree,
+            "converged": bool(d_Phi < TC_BULK_PHI_TOL and ag.agree)}
+
+
+def _as_summary(x: dict | xr.Dataset) -> dict:
+    """A run summary from a :func:`run_summary` dict or a ``tcrun`` dataset (flow quality in its attributes)."""
+    if isinstance(x, dict):
+        return x
+    return {"z": x.z.values, "phi_s_samples": x.phi_s_samples.values, "bulk_Phi": float(x.attrs["bulk_Phi"])}
