@@ -252,3 +252,16 @@ def test_simulated_time_is_expected_time_stopped_at_the_steady_state():
     sc = catalogue.chute(3, 0.5, 25, "mini")
     assert graph.simulated_time(sc) == expected_time(sc)
     assert graph.simulated_time(sc, 300.0) == pytest.approx(expected_time(sc) - (sc.steady.t_max - 300.0))
+
+
+def test_every_dataset_has_one_producer_one_version_and_one_schema():
+    """One extension point per dataset: a producer (or a derived product), a producer version, and a schema for
+    those stored as netCDF; no stray entries in any of them."""
+    from bidiseg import graph
+    from bidiseg.data import SCHEMAS
+
+    made = set(graph.PRODUCERS) | set(graph.DERIVED)
+    assert made == set(graph.PRODUCER_VERSIONS)
+    assert set(graph.PRODUCERS) == set(SCHEMAS)
+    declared = {n.dataset for needs in graph.FIGURES.values() for n in needs}
+    assert declared <= made

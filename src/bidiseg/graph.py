@@ -322,27 +322,48 @@ def format_plan(items: list[Item], tier: str) -> str:
     return "\n".join(lines)
 
 
+#: The one extension point for a new dataset made from runs: dataset -> producer, (finished run directories,
+#: the need's coarse-graining width c or None) -> dataset.  Add its schema (bidiseg.data.schema), its producer
+#: version (:data:`PRODUCER_VERSIONS`) and its scenes (:func:`scenes_for`).  The fits, made from the archive, are
+#: :data:`DERIVED`.
+PRODUCERS: dict[str, Callable[[list[Path], float | None], object]] = {
+    "profiles": lambda dirs, c: products.series(dirs, c=c),
+    "cgscan": lambda dirs, c: products.cgscan(dirs),
+    "snapshots": lambda dirs, c: products.snapshots(dirs[0]),
+    "spacetime": lambda dirs, c: products.spacetime(dirs[0], c=paper.C_FINE if c is None else c),
+    "rdf": lambda dirs, c: products.rdf_dataset(dirs[0]),
+    "field2d": lambda dirs, c: products.field2d(dirs[0], c=paper.C_FINE if c is None else c),
+    "tcrun": lambda dirs, c: products.tc_run(dirs[0]),
+}
+
+
 def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root: Path) -> Path:
-    c = dict(need.params).get("c")
-    tag = "_".join(f"{k}{v:g}" for k, v in need.selectors)
-    if need.dataset == "profiles":
-        ds = products.series(run_dirs, c=c)
-    elif need.dataset == "cgscan":
-        ds = products.cgscan(run_dirs)
-    elif need.dataset == "snapshots":
-        ds = products.snapshots(run_dirs[0])
-    elif need.dataset == "spacetime":
-        ds = products.spacetime(run_dirs[0], c=0.2 if c is None else c)
-    elif need.dataset == "rdf":
-        ds = products.rdf_dataset(run_dirs[0])
-    elif need.dataset == "field2d":
-        ds = products.field2d(run_dirs[0], c=0.2 if c is None else c)
-    elif need.dataset == "tcrun":
-        ds = products.tc_run(run_dirs[0])
-    elif need.dataset == "fits":  # from the archived series (built before it: plan lists inputs first)
+    """Make one product from its finished runs (:data:`PRODUCERS`) and store it in the archive under its key.
+
+    Parameters
+    ----------
+    need : Need
+        The product.
+    run_dirs : list of Path
+        Its finished runs (:func:`scenes_for`).
+    key : str
+        Its product key (:func:`product_key`).
+    tier : str
+        Fidelity tier.
+    root : Path
+        The archive.
+
+    Returns
+    -------
+    Path
+        The stored file.
+    """
+    if need.dataset == "fits":  # from the archived series (built before it: plan lists inputs first)
         return store_fits(tier, root)
-    else:
+    if need.dataset not in PRODUCERS:
         raise KeyError(f"no analysis for {need.dataset}")
+    tag = "_".join(f"{k}{v:g}" for k, v in need.selectors)
+    ds = PRODUCERS[need.dataset](run_dirs, dict(need.params).get("c"))
     rel = f"{tier}/{need.dataset}_{tag}.nc"
     sel = dict(need.sel, tier=tier)
     return data.save(ds, need.dataset, rel, sel, root, key=key)
