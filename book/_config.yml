@@ -30,10 +30,10 @@ sphinx:
     napoleon_use_rtype: false
     napoleon_use_ivar: true
     # -n: a type written in a docstring's Attributes section ("ndarray", "list of str") is text, not a target;
-    # references to the package's own (capitalised) classes stay checked.  Private helpers (_name) named in public
-    # docstrings are not on the page, nor is a module named without its package (bidiseg.dem.scene's "deck").
+    # references to the package's own (capitalised) classes stay checked.  Public docstrings name private helpers
+    # (_name) and modules as literals or by their full dotted path, so every other reference must resolve.
     # (nitpick_ignore would compare tuples with YAML's lists, so every entry is a regex.)
-    nitpick_ignore_regex: [["py:class", "[^A-Z].*"], ["py:func", "_.*"], ["py:mod", "deck"]]
+    nitpick_ignore_regex: [["py:class", "[^A-Z].*"]]
     html_context: {default_mode: light}
     html_show_copyright: false
     nb_merge_streams: true

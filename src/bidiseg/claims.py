@@ -16,10 +16,10 @@ Rules, applied alike to every run and claim:
   :func:`bidiseg.steadiness.rate_test` passes on its own per-sample data.  A series archived before those were kept
   has no per-sample data: its runs are not gated in, and their claims are inconclusive.  A snapshot is gated by
   the series its run belongs to, or (a lone run: the R scan, the intruders) by its own frames.
-* **Model against DEM** (:func:`_model_claim`): the Table 1 model is reproduced only when its RMS distance to the
+* **Model against DEM** (``_model_claim``): the Table 1 model is reproduced only when its RMS distance to the
   steady profiles beats both nulls -- uniform phibar and the other size ratio's Table 1 fit -- by more than
   ``K_SIGMA`` times the data's own noise (the RMS standard error of the time averages).
-* **Fitted parameters** (:func:`_parameter_claim`): reproduced when the paper's value lies inside the fit's 95 %
+* **Fitted parameters** (``_parameter_claim``): reproduced when the paper's value lies inside the fit's 95 %
   interval widened by the paper's rounding (half a unit of its last printed digit); otherwise the distance in
   standard errors is reported.  A fit that does not determine its parameters (flat profiles, no resolved
   segregation, a parameter off its admissible range or with an interval wider than it) is inconclusive for all.
@@ -40,12 +40,42 @@ import numpy as np
 
 from . import paper, rdf, steadiness
 
+__all__ = ["STATUSES", "K_SIGMA", "Claim", "Outcome", "Verdict", "CLAIMS", "claim", "MissingDataError", "Context",
+           "run_gate", "steady_runs", "snapshot_gate", "P3", "P6", "MODEL_QUOTE", "ADMISSIBLE", "TABLE1_ROWS",
+           "STEP_BLOCK", "STEP_MEASURED", "CONTACT", "G_SMALL", "FIG3_SURFACE", "INTRUDER_R", "SNAPS3", "SNAPS6",
+           "flux_points", "evaluate", "counts", "expected_path", "diff_expected", "committed_tiers", "diff_committed",
+           "check_page_claim"]
+
+#: the statuses of a verdict
 STATUSES = ("reproduced", "not_reproduced", "inconclusive")
+#: how many standard errors a test must beat its null by (:data:`bidiseg.steadiness.K_SIGMA`)
 K_SIGMA = steadiness.K_SIGMA
 
 
 @dataclass(frozen=True)
 class Claim:
+    """One claim of the paper, as registered by :func:`claim` in :data:`CLAIMS`.
+
+    Attributes
+    ----------
+    id : str
+        ``fig<NN>.<what>``, e.g. ``"fig16.R6.root_near_0.6"``.
+    figure : str
+        The figure (or table) it is about, e.g. ``"fig16"``.
+    quote : str
+        The paper's words, verbatim and short ("..." for elisions).
+    measured : str
+        What is measured.
+    test : str
+        The test the measurement must pass.
+    null : str
+        The null or alternative the test must beat.
+    datasets : tuple of str
+        The build-graph labels it reads, e.g. ``"profiles(R=3, theta=25)"``.
+    evaluator : callable or None
+        ``evaluator(ctx) -> Outcome`` for a :class:`Context` (not compared, not shown in its repr).
+    """
+
     id: str
     figure: str
     quote: str  # the paper's words, verbatim and short ("..." for elisions)
@@ -58,6 +88,20 @@ class Claim:
 
 @dataclass
 class Outcome:
+    """What an evaluator finds for its claim.
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`STATUSES` (anything else raises ValueError).
+    measured : object
+        The measurement (JSON-ready after :func:`evaluate`), or None.
+    expected : object
+        What the claim expects.
+    reason : str
+        Why this status (the runs left out, the null that was as close, ...); may be empty.
+    """
+
     status: str
     measured: object
     expected: object
@@ -70,6 +114,30 @@ class Outcome:
 
 @dataclass(frozen=True)
 class Verdict:
+    """One claim's verdict at one tier, as :func:`evaluate` returns it.
+
+    Attributes
+    ----------
+    id : str
+        The claim's id (:class:`Claim`).
+    figure : str
+        The figure it is about.
+    claim : str
+        The paper's words (the claim's ``quote``).
+    status : str
+        One of :data:`STATUSES`.
+    measured : object
+        As the :class:`Outcome`'s, JSON-ready.
+    expected : object
+        As the :class:`Outcome`'s, JSON-ready.
+    tier : str
+        The tier whose data was judged.
+    datasets : tuple of str
+        The build-graph labels the claim reads.
+    reason : str
+        Why this status.
+    """
+
     id: str
     figure: str
     claim: str
@@ -81,16 +149,48 @@ class Verdict:
     reason: str
 
     def to_json(self) -> dict:
+        """The verdict as a JSON-ready dict (``datasets`` a list).
+
+        Returns
+        -------
+        dict
+            One key per field.
+        """
         d = asdict(self)
         d["datasets"] = list(self.datasets)
         return d
 
 
+#: the registry of claims, id -> :class:`Claim`, in order of registration (filled by :func:`claim`)
+#:
+#: :meta hide-value:
 CLAIMS: dict[str, Claim] = {}
 
 
 def claim(id: str, figure: str, quote: str, measured: str, test: str, null: str, datasets: tuple[str, ...]):
-    """Register an evaluator as the claim ``id`` (the one extension point of the ledger)."""
+    """Register an evaluator as the claim ``id`` (the one extension point of the ledger).
+
+    Used as a decorator on ``def _x(ctx) -> Outcome``, or called on a function: ``claim(...)(fn)``.
+
+    Parameters
+    ----------
+    id : str
+        The claim's id (unique).
+    figure : str
+        The figure it is about, e.g. ``"fig06"``.
+    quote : str
+        The paper's words.
+    measured, test, null : str
+        What is measured, the test and the null it must beat (:class:`Claim`).
+    datasets : tuple of str
+        Build-graph labels of the datasets it reads.
+
+    Returns
+    -------
+    callable
+        The decorator, which registers the evaluator in :data:`CLAIMS` and returns it unchanged (ValueError when
+        ``id`` is already registered).
+    """
 
     def register(fn: Callable[[Context], Outcome]) -> Callable[[Context], Outcome]:
         if id in CLAIMS:
@@ -109,13 +209,39 @@ class MissingDataError(LookupError):
 
 
 class Context:
-    """One tier's data, loaded once through the build graph's reader (:func:`bidiseg.graph.load_product`)."""
+    """One tier's data, loaded once through the build graph's reader (:func:`bidiseg.graph.load_product`).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive (default: the shipped one).
+    """
 
     def __init__(self, tier: str, root: Path | None = None):
         self.tier, self.root, self._cache = tier, root, {}
 
     def load(self, dataset: str, **sel):
-        """A product by its dataset name and selectors, as a page's need (``MissingDataError`` when absent)."""
+        """A product by its dataset name and selectors, as a page's need (``MissingDataError`` when absent).
+
+        Parameters
+        ----------
+        dataset : str
+            The dataset's name, e.g. ``"profiles"``.
+        **sel
+            Its selectors, e.g. ``R=6, theta=25``.
+
+        Returns
+        -------
+        xarray.Dataset or dict
+            The product (:func:`bidiseg.graph.load_product`), cached; an absence is cached too.
+
+        Raises
+        ------
+        MissingDataError
+            If it is not in the archive at this tier.
+        """
         from . import graph
 
         key = (dataset, tuple(sorted(sel.items())))
@@ -130,21 +256,71 @@ class Context:
         return got
 
     def profiles(self, R: float, theta: float = 25):
-        """The steady profile series at (R, theta)."""
+        """The steady profile series at (R, theta).
+
+        Parameters
+        ----------
+        R : float
+            Size ratio.
+        theta : float
+            Slope, degrees.
+
+        Returns
+        -------
+        xarray.Dataset
+            The ``profiles`` series.
+        """
         return self.load("profiles", R=R, theta=theta)
 
     def fits(self, R: float):
-        """The fits stored with the 25-degree series at R (the ``fits`` product, :func:`bidiseg.graph.read_fits`)."""
+        """The fits stored with the 25-degree series at R (the ``fits`` product, :func:`bidiseg.graph.read_fits`).
+
+        Parameters
+        ----------
+        R : float
+            Size ratio.
+
+        Returns
+        -------
+        dict
+            The stored fits.
+        """
         return self.load("fits", R=R, theta=paper.FIT_THETA)
 
 
 def run_gate(ds, phibar: float) -> tuple[bool, str]:
-    """The steady gate of one run of a profiles series (:func:`bidiseg.steadiness.series_gate`)."""
+    """The steady gate of one run of a profiles series (:func:`bidiseg.steadiness.series_gate`).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A ``profiles`` series.
+    phibar : float
+        The run.
+
+    Returns
+    -------
+    tuple of (bool, str)
+        Whether the run is gated in, and the reason.
+    """
     return steadiness.series_gate(ds, phibar)
 
 
 def steady_runs(ds) -> tuple[list[float], dict[float, str]]:
-    """The phibar of a series whose runs pass the gate, and the reason for each one that does not."""
+    """The phibar of a series whose runs pass the gate, and the reason for each one that does not.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A ``profiles`` series.
+
+    Returns
+    -------
+    list of float
+        The phibar of the runs that pass :func:`run_gate`.
+    dict
+        phibar (rounded to 6 decimals) -> reason, for the others.
+    """
     ok, why = [], {}
     for pb in ds.phibar.values:
         good, reason = run_gate(ds, float(pb))
@@ -158,7 +334,25 @@ def steady_runs(ds) -> tuple[list[float], dict[float, str]]:
 def snapshot_gate(ctx: Context, snap, R: float, phibar: float | None = None) -> tuple[bool, str]:
     """The steady gate of the run a snapshot comes from, as for every run: a run of one of the two 25-degree
     series (R = 3, 6; Table 2) is gated by :func:`run_gate` on that series' per-sample data; a lone run (the R scan
-    of figure 3, the intruders of figure 4) by its own frames (:func:`_frames_gate`)."""
+    of figure 3, the intruders of figure 4) by its own frames (``_frames_gate``: at least 4 frames over which the
+    large grains' centre of mass does not drift, :func:`bidiseg.steadiness.com_drift`).
+
+    Parameters
+    ----------
+    ctx : Context
+        The tier's data (for the series).
+    snap : xarray.Dataset
+        The ``snapshots`` dataset.
+    R : float
+        Size ratio of its run.
+    phibar : float, optional
+        Its phibar (None: an intruder).
+
+    Returns
+    -------
+    tuple of (bool, str)
+        Whether the run is gated in, and the reason.
+    """
     if phibar is not None and R in (3, 6) and np.any(np.isclose(phibar, paper.PHIBARS)):
         try:
             ds = ctx.profiles(R, 25)
@@ -250,6 +444,7 @@ def _model_surface(kind: str, R: int, phibar: float) -> str:
 
 # --- figure 2 -------------------------------------------------------------------------------------------------
 
+#: the build-graph labels of the two 25-degree series of Table 2 (R = 3, R = 6)
 P3, P6 = "profiles(R=3, theta=25)", "profiles(R=6, theta=25)"
 
 
@@ -360,7 +555,7 @@ def _ungated_rms(ds, R: int, kind: str, why: dict) -> Outcome:
                    (_gate_note(why) or "no runs") + "; RMS shown over all runs, ungated, without a noise estimate")
 
 
-#: §6 and §7 on figures 14, 15 and 17, per flux
+#: §6 and §7 on figures 14, 15 and 17, per flux ("cubic", "quintic"; 17 for figure 17)
 MODEL_QUOTE = {
     "cubic": "Remarkably, the simple cubic flux function, with only two free parameters, is sufficient to "
              "quantitatively reproduce the range of segregation behaviours observed across both size ratios",
@@ -677,6 +872,7 @@ def _stepped(st) -> Outcome:
     return Outcome("reproduced" if mean - K_SIGMA * se > 1 else "not_reproduced", meas, expected, "")
 
 
+#: what the stepped-velocity claims of figures 6 and 7 measure
 STEP_MEASURED = ("du/dz in the small-particle bands between the §3.1 layers over its mean across the layered region "
                  f"(c = 0.2 d^s, {STEP_BLOCK}-frame blocks over the second half of the run)")
 
@@ -981,6 +1177,7 @@ def _fig03(ctx):
                   absent, why, label="R")
 
 
+#: the size ratios of Table 2's single-intruder runs (figure 4)
 INTRUDER_R = tuple(sorted({r.R for r in paper.TABLE2 if r.intruder}))
 
 
@@ -1030,6 +1227,7 @@ def _series_snapshots(ctx, R: int) -> tuple[dict, dict, list]:
     return got, why, [pb for pb in paper.PHIBARS if pb not in got]
 
 
+#: the build-graph labels of the snapshots of the 25-degree runs at R = 3 and R = 6 (figure 18)
 SNAPS3 = tuple(f"snapshots(R=3, phibar={pb:g}, theta=25)" for pb in paper.PHIBARS)
 SNAPS6 = tuple(f"snapshots(R=6, phibar={pb:g}, theta=25)" for pb in paper.PHIBARS)
 
@@ -1151,7 +1349,27 @@ def _fig16_magnitude(ctx):
 
 def evaluate(tier: str, root: Path | None = None, only: list[str] | None = None) -> list[Verdict]:
     """Every registered claim's verdict (or those in ``only``) from ``tier``'s data only (``root``: the archive,
-    default the shipped one).  A claim whose datasets are absent is inconclusive, naming them."""
+    default the shipped one).  A claim whose datasets are absent is inconclusive, naming them.
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+    only : list of str, optional
+        Claim ids to evaluate (default: all of :data:`CLAIMS`).
+
+    Returns
+    -------
+    list of Verdict
+        In order of registration.
+
+    Raises
+    ------
+    KeyError
+        If ``only`` names an unregistered claim.
+    """
     unknown = sorted(set(only or ()) - set(CLAIMS))
     if unknown:
         raise KeyError(f"unknown claim ids {unknown}")
@@ -1170,6 +1388,18 @@ def evaluate(tier: str, root: Path | None = None, only: list[str] | None = None)
 
 
 def counts(verdicts: list[Verdict]) -> dict[str, int]:
+    """How many verdicts have each status.
+
+    Parameters
+    ----------
+    verdicts : list of Verdict
+        The ledger (:func:`evaluate`).
+
+    Returns
+    -------
+    dict
+        Status -> count, for every one of :data:`STATUSES`.
+    """
     return {s: sum(v.status == s for v in verdicts) for s in STATUSES}
 
 
@@ -1179,14 +1409,42 @@ def _plain(x):
 
 
 def expected_path(tier: str, source: str = "regenerated", root: Path | None = None) -> Path:
-    """The committed file of expected verdicts for one source and tier (``data/<tier>/verdicts_<source>.json``)."""
+    """The committed file of expected verdicts for one source and tier (``data/<tier>/verdicts_<source>.json``).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    source : str
+        ``"regenerated"`` (or the name of another source of data).
+    root : Path, optional
+        The archive (default: :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    Path
+        ``<root>/<tier>/verdicts_<source>.json``; it need not exist.
+    """
     from . import data
 
     return Path(root or data.archive_root()) / tier / f"verdicts_{source}.json"
 
 
 def diff_expected(verdicts: list[Verdict], expected: dict[str, str]) -> list[str]:
-    """Claims whose status differs from the committed expectation, one line each."""
+    """Claims whose status differs from the committed expectation, one line each.
+
+    Parameters
+    ----------
+    verdicts : list of Verdict
+        The ledger (:func:`evaluate`).
+    expected : dict
+        Claim id -> expected status (the committed file's content).
+
+    Returns
+    -------
+    list of str
+        ``"<id>: expected <status>, got <status>"`` for each id in either whose status differs, sorted by id.
+    """
     now = {v.id: v.status for v in verdicts}
     lines = [f"{k}: expected {expected.get(k)}, got {now.get(k)}" for k in sorted(set(now) | set(expected))
              if now.get(k) != expected.get(k)]

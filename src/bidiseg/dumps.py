@@ -63,9 +63,11 @@ class Box:
 
     Attributes
     ----------
-    lo, hi : ndarray, shape (3,)
-        ``xlo ylo zlo`` and ``xhi yhi zhi`` of the (possibly tilted) box: for a triclinic box these are the
-        box's own bounds, not the bounding box LAMMPS writes (that is undone here).
+    lo : ndarray, shape (3,)
+        ``xlo ylo zlo`` of the (possibly tilted) box: for a triclinic box these are the box's own bounds, not the
+        bounding box LAMMPS writes (that is undone here).
+    hi : ndarray, shape (3,)
+        ``xhi yhi zhi``, likewise.
     tilt : ndarray, shape (3,)
         Tilt factors ``xy xz yz`` (all zero for an orthogonal box).
     boundary : str
@@ -84,6 +86,7 @@ class Box:
 
     @property
     def triclinic(self) -> bool:
+        """Whether any tilt factor is nonzero."""
         return bool(np.any(self.tilt != 0.0))
 
     @property
@@ -230,7 +233,23 @@ def _frame(lines: _Lines) -> Frame:
 
 
 def iter_frames(path: str | Path) -> Iterator[Frame]:
-    """Yield the frames of one dump file in file order (see :func:`read`)."""
+    """Yield the frames of one dump file in file order (see :func:`read`).
+
+    Parameters
+    ----------
+    path : str or Path
+        A LAMMPS text dump, plain or gzip-compressed.
+
+    Yields
+    ------
+    Frame
+        One frame at a time; ``ITEM: UNITS`` and ``ITEM: TIME`` blocks and blank lines are skipped.
+
+    Raises
+    ------
+    DumpError
+        As :func:`read`, when the bad frame is reached.
+    """
     path = Path(path)
     try:
         with _open(path) as fh:
@@ -280,6 +299,16 @@ def positions(frame: Frame) -> NDArray[np.float64]:
     ``y = ylo + ys ly + zs yz``, ``z = zlo + zs lz`` (LAMMPS Howto triclinic; the tilts are zero for an
     orthogonal box).
 
+    Parameters
+    ----------
+    frame : Frame
+        One frame of a dump.
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+        x, y, z of each atom in dump units.
+
     Raises
     ------
     DumpError
@@ -302,6 +331,16 @@ def positions(frame: Frame) -> NDArray[np.float64]:
 
 def diameters(frame: Frame) -> NDArray[np.float64]:
     """Grain diameters, shape (N,): the ``diameter`` column, else twice ``radius``.
+
+    Parameters
+    ----------
+    frame : Frame
+        One frame of a dump.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Diameters in dump units.
 
     Raises
     ------
@@ -327,7 +366,15 @@ BASE_PERCENTILE = 95
 
 
 class TypeSelectionError(ValueError):
-    """A requested grain type is absent or the selection leaves a species empty; ``which`` is "large" or "base"."""
+    """A requested grain type is absent or the selection leaves a species empty; ``which`` is "large" or "base".
+
+    Parameters
+    ----------
+    which : str
+        The selection at fault, ``"large"`` or ``"base"`` (kept as the attribute ``which``).
+    message : str
+        The error message.
+    """
 
     def __init__(self, which: str, message: str):
         super().__init__(message)
@@ -336,6 +383,11 @@ class TypeSelectionError(ValueError):
 
 def check_columns(frames: list[Frame]) -> None:
     """Every frame must hold what coarse-graining needs: ``type``, a coordinate triple and ``diameter``/``radius``.
+
+    Parameters
+    ----------
+    frames : list of Frame
+        The frames to check.
 
     Raises
     ------
@@ -355,6 +407,16 @@ def check_columns(frames: list[Frame]) -> None:
 def types_present(frames: list[Frame]) -> set[int]:
     """Every grain type found in any frame.
 
+    Parameters
+    ----------
+    frames : list of Frame
+        The frames (checked first by :func:`check_columns`).
+
+    Returns
+    -------
+    set of int
+        The distinct values of the ``type`` column over all frames.
+
     Raises
     ------
     DumpError
@@ -366,6 +428,20 @@ def types_present(frames: list[Frame]) -> set[int]:
 
 def check_types(frames: list[Frame], large_types: tuple[int, ...], base_types: tuple[int, ...]) -> set[int]:
     """Check the species selection against the types present; returns the small grains' types.
+
+    Parameters
+    ----------
+    frames : list of Frame
+        The frames to coarse-grain.
+    large_types : tuple of int
+        Grain types of the large species (at least one).
+    base_types : tuple of int
+        Grain types of the base (may be empty).
+
+    Returns
+    -------
+    set of int
+        The types present that are neither large nor base.
 
     Raises
     ------
@@ -392,7 +468,25 @@ def check_types(frames: list[Frame], large_types: tuple[int, ...], base_types: t
 
 def base_top(frame: Frame, base_types: tuple[int, ...]) -> float:
     """z = 0 of a frame, in dump units: the top of the base, the 95th percentile of z_i + d_i/2 over the grains of
-    ``base_types``; without base types, the bottom of the lowest flowing grain, min(z_i - d_i/2) (a flat wall)."""
+    ``base_types``; without base types, the bottom of the lowest flowing grain, min(z_i - d_i/2) (a flat wall).
+
+    Parameters
+    ----------
+    frame : Frame
+        One frame of a dump.
+    base_types : tuple of int
+        Grain types of the base; empty for a flat wall.
+
+    Returns
+    -------
+    float
+        The height of z = 0 in the dump's z coordinate (dump units).
+
+    Raises
+    ------
+    TypeSelectionError
+        If base types are given but the frame has no grain of them.
+    """
     z, d, t = positions(frame)[:, 2], diameters(frame), frame["type"]
     if base_types:
         b = np.isin(t, base_types)
@@ -412,7 +506,27 @@ def _flowing(frame: Frame, large_types, base_types) -> tuple[NDArray, NDArray, N
 
 def depth_average(z: NDArray, phi: NDArray, h: float) -> float:
     """(4.11): phibar = (1/h) int_0^h phi dz, by the trapezium rule on the grid ``z`` (which starts at 0),
-    the last interval ending at h by linear interpolation."""
+    the last interval ending at h by linear interpolation.
+
+    Parameters
+    ----------
+    z : ndarray
+        Grid, increasing from 0 (d^s).
+    phi : ndarray
+        phi^s on the grid.
+    h : float
+        Flow depth (d^s).
+
+    Returns
+    -------
+    float
+        The depth-averaged small-particle fraction phibar.
+
+    Raises
+    ------
+    ValueError
+        If phi is not finite somewhere in 0 <= z <= h.
+    """
     inside = z <= h
     zz = np.append(z[inside], h)
     pp = np.append(phi[inside], np.interp(h, z, phi))

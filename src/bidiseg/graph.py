@@ -26,6 +26,12 @@ from . import data, paper
 from .dem import catalogue, products
 from .dem.scene import Scene
 
+__all__ = ["THROUGHPUT", "DEEP_TIERS", "throughput", "Need", "needs_of", "FIGURES", "SERIES", "DERIVED", "inputs",
+           "scenes_for", "PRODUCER_VERSIONS", "product_key", "simulated_time", "inventory", "estimate_seconds", "Item",
+           "plan", "plan_needs", "total_seconds", "format_plan", "PRODUCERS", "default_analysis", "build",
+           "regenerate_dataset", "archive_finished", "fit_exclusions", "fitting_subset", "store_fits", "fits_path",
+           "read_fits", "load_product", "require_one", "available", "require"]
+
 #: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow)
 #: (Lees–Edwards: 5.5 M over the whole 25k-grain mini run with other runs on the second core, 3.3 M while three
 #: jobs shared the two cores; ~6.5 M alone)
@@ -36,12 +42,40 @@ DEEP_TIERS = ("deep", "paper", "laptop")
 
 
 def throughput(scene: Scene) -> float:
-    """Measured one-core atom-steps per second for a scene of this kind and tier."""
+    """Measured one-core atom-steps per second for a scene of this kind and tier.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+
+    Returns
+    -------
+    float
+        :data:`bidiseg.dem.catalogue.DEEP_THROUGHPUT` at a tier of :data:`DEEP_TIERS`, else :data:`THROUGHPUT` of
+        its kind of flow.
+    """
     return catalogue.DEEP_THROUGHPUT if scene.tier in DEEP_TIERS else THROUGHPUT[scene.flow.kind]
 
 
 @dataclass(frozen=True)
 class Need:
+    """A dataset a page reads: its name and selectors (and analysis parameters), the unit of the build graph.
+
+    Make one with :meth:`of`; ``Need.of("profiles", R=3, theta=25)`` is the 25-degree series at R = 3.
+
+    Attributes
+    ----------
+    dataset : str
+        The dataset's name (a schema of :mod:`bidiseg.data.schema`, or ``fits``).
+    selectors : tuple of (str, float)
+        Its selectors, sorted by name.
+    params : tuple of (str, float)
+        Analysis parameters, sorted by name (``c``: the coarse-graining width), part of the product key.
+    tiers : tuple of str
+        The tiers it exists at (empty: every tier).
+    """
+
     dataset: str
     selectors: tuple[tuple[str, float], ...]
     params: tuple[tuple[str, float], ...] = ()
@@ -50,26 +84,85 @@ class Need:
 
     @classmethod
     def of(cls, dataset: str, params: dict | None = None, **selectors) -> Need:
+        """The need for ``dataset`` at ``selectors``.
+
+        Parameters
+        ----------
+        dataset : str
+            The dataset's name.
+        params : dict, optional
+            Analysis parameters (e.g. ``{"c": 0.2}``).
+        **selectors
+            E.g. ``R=6, theta=25, phibar=0.4``.
+
+        Returns
+        -------
+        Need
+            Declared at every tier.
+        """
         return cls(dataset, tuple(sorted(selectors.items())), tuple(sorted((params or {}).items())))
 
     def only(self, *tiers: str) -> Need:
-        """This need, declared at ``tiers`` only (e.g. the deep tier's contact-time pair)."""
+        """This need, declared at ``tiers`` only (e.g. the deep tier's contact-time pair).
+
+        Parameters
+        ----------
+        *tiers : str
+            The tiers.
+
+        Returns
+        -------
+        Need
+            A copy with those tiers.
+        """
         return replace(self, tiers=tiers)
 
     def applies(self, tier: str) -> bool:
-        """Is this need declared at ``tier``?"""
+        """Is this need declared at ``tier``?
+
+        Parameters
+        ----------
+        tier : str
+            Fidelity tier.
+
+        Returns
+        -------
+        bool
+            True when its ``tiers`` are empty or include ``tier``.
+        """
         return not self.tiers or tier in self.tiers
 
     @property
     def sel(self) -> dict:
+        """The selectors as a dict."""
         return dict(self.selectors)
 
     def label(self) -> str:
+        """The need as written on the pages, e.g. ``"profiles(R=3, theta=25)"`` (selectors only).
+
+        Returns
+        -------
+        str
+            ``<dataset>(<name>=<value>, ...)``.
+        """
         return self.dataset + "(" + ", ".join(f"{k}={v:g}" for k, v in self.selectors) + ")"
 
 
 def needs_of(fig: str, tier: str) -> list[Need]:
-    """The needs page ``fig`` declares at ``tier`` (:data:`FIGURES`, without those declared at other tiers only)."""
+    """The needs page ``fig`` declares at ``tier`` (:data:`FIGURES`, without those declared at other tiers only).
+
+    Parameters
+    ----------
+    fig : str
+        The page, a key of :data:`FIGURES`.
+    tier : str
+        Fidelity tier.
+
+    Returns
+    -------
+    list of Need
+        In the page's order.
+    """
     return [n for n in FIGURES[fig] if n.applies(tier)]
 
 
@@ -82,6 +175,9 @@ def _fits(R: float) -> Need:
     return Need.of("fits", R=R, theta=paper.FIT_THETA)
 
 
+#: per book page (``fig02`` ... ``fig19``, ``table1``, ``dem_accuracy``), the datasets it reads
+#:
+#: :meta hide-value:
 FIGURES: dict[str, list[Need]] = {
     "fig02": [_profiles(3, 25), _profiles(6, 25)],
     "fig14": [_profiles(3, 25)],
@@ -122,6 +218,8 @@ FIGURES: dict[str, list[Need]] = {
 #: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
 SERIES = ("profiles", "cgscan")
 #: products made from other products, not from runs: dataset -> the needs it is made from (:func:`inputs`)
+#:
+#: :meta hide-value:
 DERIVED: dict[str, Callable[[Need], list[Need]]] = {
     "fits": lambda need: [_profiles(need.sel["R"], need.sel["theta"])],
 }
@@ -144,7 +242,29 @@ def inputs(need: Need) -> list[Need]:
 
 
 def scenes_for(need: Need, tier: str) -> list[Scene]:
-    """The catalogue scenes whose runs make this dataset."""
+    """The catalogue scenes whose runs make this dataset.
+
+    A series (``profiles``: both starts where the tier runs them; ``cgscan``: small on top only) is every chute of
+    its (R, theta) in :func:`bidiseg.dem.catalogue.catalogue`; a one-run product is its chute or Lees–Edwards run
+    (``long=1``: the tier's long box); a derived product (:data:`DERIVED`) takes the scenes of its inputs.
+
+    Parameters
+    ----------
+    need : Need
+        The dataset.
+    tier : str
+        Fidelity tier.
+
+    Returns
+    -------
+    list of Scene
+        The scenes.
+
+    Raises
+    ------
+    KeyError
+        If the catalogue has no such run at this tier, or no producer makes the dataset.
+    """
     if need.dataset in DERIVED:  # made from the runs of its inputs
         return list(dict.fromkeys(sc for n in inputs(need) for sc in scenes_for(n, tier)))
     cat = catalogue.catalogue(tier)
@@ -188,7 +308,20 @@ PRODUCER_VERSIONS: dict[str, int] = {"profiles": 3, "cgscan": 1, "snapshots": 1,
 
 
 def product_key(need: Need, tier: str) -> str:
-    """Content key of a product: its need, tier, scene keys and its producer's version number."""
+    """Content key of a product: its need, tier, scene keys and its producer's version number.
+
+    Parameters
+    ----------
+    need : Need
+        The product.
+    tier : str
+        Fidelity tier.
+
+    Returns
+    -------
+    str
+        The first 16 hex digits of the sha256 of those, as JSON (:data:`PRODUCER_VERSIONS`).
+    """
     blob = json.dumps({"need": [need.dataset, need.selectors, need.params], "tier": tier,
                        "scenes": sorted(sc.key() for sc in scenes_for(need, tier)),
                        "version": PRODUCER_VERSIONS[need.dataset]}, sort_keys=True)
@@ -247,7 +380,19 @@ def inventory(tier: str, root: Path | None = None) -> list[dict]:
 
 
 def estimate_seconds(scene: Scene) -> float:
-    """Wall time estimate: atoms x steps / measured throughput (one core)."""
+    """Wall time estimate: atoms x steps / measured throughput (one core).
+
+    Parameters
+    ----------
+    scene : Scene
+        The run (its grains are placed to count them).
+
+    Returns
+    -------
+    float
+        Seconds on one core: placed atoms times the steps of :func:`bidiseg.dem.run.expected_time`, over
+        :func:`throughput`.
+    """
     from .dem.place import place
     from .dem.run import expected_time
 
@@ -258,6 +403,25 @@ def estimate_seconds(scene: Scene) -> float:
 
 @dataclass
 class Item:
+    """One line of a plan (:func:`plan`): a product, whether it is present, and what it lacks.
+
+    Attributes
+    ----------
+    need : Need
+        The product.
+    key : str
+        Its product key (:func:`product_key`).
+    present : bool
+        Whether the archive holds it under that key (the fits: fitted to the current series file).
+    scenes_missing : list of Scene
+        Its scenes whose runs have not finished (empty when present).
+    seconds : float
+        Estimated one-core wall time of those runs (:func:`estimate_seconds`).
+    scene_seconds : dict
+        Scene name -> its estimate, so that a scene shared between products is counted once
+        (:func:`total_seconds`).
+    """
+
     need: Need
     key: str
     present: bool
@@ -278,7 +442,29 @@ def _registered(key: str, root: Path) -> bool:
 
 
 def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
-    """Every dataset these figures need at ``tier``: present or not, and the scenes and core-hours it lacks."""
+    """Every dataset these figures need at ``tier``: present or not, and the scenes and core-hours it lacks.
+
+    Parameters
+    ----------
+    figs : list of str
+        Pages, keys of :data:`FIGURES`.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive (default :func:`bidiseg.data.archive_root`).
+    runs : Path
+        The directory of run directories (finished runs are not missing).
+
+    Returns
+    -------
+    list of Item
+        One per need, the inputs of a derived product before it, each once.
+
+    Raises
+    ------
+    KeyError
+        For an unknown page.
+    """
     unknown = [f for f in figs if f not in FIGURES]
     if unknown:
         raise KeyError(f"unknown figure(s) {unknown}; known: {', '.join(sorted(FIGURES))}")
@@ -287,7 +473,24 @@ def plan(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path
 
 
 def plan_needs(needs: list[Need], tier: str, root: Path | None = None, runs: Path = Path("runs")) -> list[Item]:
-    """:func:`plan` for a list of needs (datasets) instead of figures."""
+    """:func:`plan` for a list of needs (datasets) instead of figures.
+
+    Parameters
+    ----------
+    needs : list of Need
+        The products, in build order.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+    runs : Path
+        The directory of run directories.
+
+    Returns
+    -------
+    list of Item
+        One per need, in order.
+    """
     from .dem.run import state
 
     root = Path(root or data.archive_root())
@@ -303,11 +506,37 @@ def plan_needs(needs: list[Need], tier: str, root: Path | None = None, runs: Pat
 
 
 def total_seconds(items: list[Item]) -> float:
-    """Estimated wall time of a plan, each missing scene counted once (several datasets can share a run)."""
+    """Estimated wall time of a plan, each missing scene counted once (several datasets can share a run).
+
+    Parameters
+    ----------
+    items : list of Item
+        A plan.
+
+    Returns
+    -------
+    float
+        One-core seconds.
+    """
     return sum({name: t for it in items for name, t in it.scene_seconds.items()}.values())
 
 
 def format_plan(items: list[Item], tier: str) -> str:
+    """A plan as ``bidiseg plan`` prints it: one line per product (present, or missing with its scenes and
+    core-hours), then the total.
+
+    Parameters
+    ----------
+    items : list of Item
+        A plan (:func:`plan`).
+    tier : str
+        Its tier (for the labels and the throughput quoted).
+
+    Returns
+    -------
+    str
+        The lines, joined.
+    """
     lines = []
     for it in items:
         if it.present:
@@ -326,6 +555,8 @@ def format_plan(items: list[Item], tier: str) -> str:
 #: the need's coarse-graining width c or None) -> dataset.  Add its schema (bidiseg.data.schema), its producer
 #: version (:data:`PRODUCER_VERSIONS`) and its scenes (:func:`scenes_for`).  The fits, made from the archive, are
 #: :data:`DERIVED`.
+#:
+#: :meta hide-value:
 PRODUCERS: dict[str, Callable[[list[Path], float | None], object]] = {
     "profiles": lambda dirs, c: products.series(dirs, c=c),
     "cgscan": lambda dirs, c: products.cgscan(dirs),
@@ -372,7 +603,28 @@ def default_analysis(need: Need, run_dirs: list[Path], key: str, tier: str, root
 def build(figs: list[str], tier: str, root: Path | None = None, runs: Path = Path("runs"),
           runner: Callable[[Scene, Path], Path] | None = None,
           analysis: Callable[[Need, list[Path], str, str, Path], Path] = default_analysis) -> list[str]:
-    """Run the missing scenes, then the missing analyses; returns a log of what was done."""
+    """Run the missing scenes, then the missing analyses; returns a log of what was done.
+
+    Parameters
+    ----------
+    figs : list of str
+        Pages, keys of :data:`FIGURES`.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+    runs : Path
+        The directory of run directories.
+    runner : callable, optional
+        ``runner(scene, runs) -> run directory``; default :func:`bidiseg.dem.run.regenerate`.
+    analysis : callable
+        ``analysis(need, run_dirs, key, tier, root) -> stored file``; default :func:`default_analysis`.
+
+    Returns
+    -------
+    list of str
+        ``"ran <scene>"`` and ``"analysed <need>"`` lines, in order.
+    """
     return _build_items(plan(figs, tier, root, runs), tier, root, runs, runner, analysis)
 
 
@@ -400,6 +652,21 @@ def regenerate_dataset(name: str, tier: str = "mini", root: Path | None = None, 
     LAMMPS scenes and analysis first (hours at the deeper tiers; resumable).  The data layer never regenerates:
     this is the pipeline's way in.
 
+    Parameters
+    ----------
+    name : str
+        The dataset.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+    runs : Path, optional
+        The directory of run directories (default ``$BIDISEG_RUNS``, else ``runs``).
+    runner, analysis : callable, optional
+        As for :func:`build`.
+    **selectors
+        The dataset's selectors.
+
     Returns
     -------
     xarray.Dataset
@@ -417,7 +684,27 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     """Store every product whose runs have finished.  A series (profiles, cgscan) is stored as soon as one of its
     runs is done: complete, it gets its product key (so plan/build see it as present); partial, it is stored
     without it (plan still lists the missing scenes) and says which phibar it lacks.  A one-run product
-    (snapshots, chute space-time) is stored when its run is done."""
+    (snapshots, chute space-time) is stored when its run is done.
+
+    A series is merged into the one archived (:func:`bidiseg.dem.products.merge_series`): a new run replaces an
+    archived one only when it passes the steady gate (:func:`bidiseg.steadiness.series_gate`; the cgscan of the
+    same runs follows the profiles' decision).  When anything was
+    stored, the tier's fits are refitted (:func:`store_fits`).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    runs : Path
+        The directory of run directories.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    list of str
+        One line per product stored (complete, or the phibar it lacks, with the merge's decisions).
+    """
     from .dem.run import run_dir, state
 
     root = Path(root or data.archive_root())
@@ -491,6 +778,13 @@ def fit_exclusions(ds, tier: str) -> tuple[dict[float, str], str | None]:
     (:func:`bidiseg.steadiness.series_gate`; a certified pair of starts where the tier runs both) is left out,
     whatever its profile.  A series archived before (no per-sample data) cannot be gated: the registered
     deviations (catalogue.KNOWN_DEVIATIONS) are left out, as before, and the fit is ungated.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series.
+    tier : str
+        Its tier (for the registered deviations).
 
     Returns
     -------
@@ -582,7 +876,20 @@ def store_fits(tier: str, root: Path) -> Path:
 
 
 def fits_path(tier: str, root: Path | None = None) -> Path:
-    """Where :func:`store_fits` keeps a tier's fits: ``<archive>/<tier>/fits.json`` (its storage format)."""
+    """Where :func:`store_fits` keeps a tier's fits: ``<archive>/<tier>/fits.json`` (its storage format).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive (default :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    Path
+        The file; it need not exist.
+    """
     return Path(root or data.archive_root()) / tier / "fits.json"
 
 
@@ -666,7 +973,27 @@ def load_product(need: Need, tier: str, root: Path | None = None):
 
 
 def require_one(need: Need, tier: str, root: Path | None = None):
-    """One product of a page, read through the graph (LookupError, naming the build line, when absent)."""
+    """One product of a page, read through the graph (LookupError, naming the build line, when absent).
+
+    Parameters
+    ----------
+    need : Need
+        The product.
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
+
+    Returns
+    -------
+    xarray.Dataset or dict
+        As :func:`load_product`.
+
+    Raises
+    ------
+    LookupError
+        When absent, naming ``bidiseg build <page> --tier <tier>`` for the page that declares it.
+    """
     fig = next((f for f, needs in FIGURES.items() if need in needs), None)
     try:
         return load_product(need, tier, root)
@@ -707,7 +1034,16 @@ def available(fig: str, tier: str, root: Path | None = None) -> tuple[list[tuple
 def require(fig: str, tier: str, root: Path | None = None) -> dict[str, object]:
     """The products a book page needs, read through the graph.  A need with nothing in the archive fails fast,
     naming the product and the ``bidiseg build`` line that makes it (a partial series is returned, and says
-    what it lacks in its ``missing_phibar`` attribute).  Parameters as :func:`available`.
+    what it lacks in its ``missing_phibar`` attribute).
+
+    Parameters
+    ----------
+    fig : str
+        The page (a key of :data:`FIGURES`).
+    tier : str
+        Fidelity tier.
+    root : Path, optional
+        The archive.
 
     Returns
     -------

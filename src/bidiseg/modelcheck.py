@@ -14,6 +14,8 @@ import numpy as np
 from . import fitting, model, paper
 from .runid import listed
 
+__all__ = ["RMS_BOUND", "KINDS", "Table1Check", "table1_against"]
+
 #: the bound asserted on RMS(model - DEM) at the reduced tiers (a third of the paper's depth, t_c = 0.04): the
 #: model depends on z/h only, so the comparison is meaningful, but not expected to be as close as the paper's
 RMS_BOUND = 0.15
@@ -23,7 +25,33 @@ KINDS = {"cubic": "tab:blue", "quintic": "tab:red"}
 
 @dataclass
 class Table1Check:
-    """Table 1's models against one (R, theta) series: the models, the runs used and the distances."""
+    """Table 1's models against one (R, theta) series: the models, the runs used and the distances.
+
+    Made by :func:`table1_against`.
+
+    Attributes
+    ----------
+    ds : xarray.Dataset
+        The ``profiles`` series.
+    tier : str
+        Its tier.
+    R : float
+        Size ratio of the series.
+    theta : float
+        Its slope, degrees.
+    models : dict
+        Flux kind (:data:`KINDS`) -> the steady model (5.15) with Table 1's flux, shaped like ``ds.phi_s``
+        (phibar, z).
+    known : dict
+        The series' registered deviations, phibar -> reason.
+    good : ndarray of bool
+        Per phibar: used in the quantitative checks (not a registered deviation).
+    rms : dict
+        Flux kind -> RMS(model - DEM) over the good runs.
+    off : dict
+        Flux kind -> the surfaces missed by 0.25 or more, phibar -> (model, DEM)
+        (:func:`bidiseg.fitting.surface_mismatch`).
+    """
 
     ds: object  # the profiles series (xarray.Dataset)
     tier: str
@@ -48,7 +76,13 @@ class Table1Check:
         return report.plot_model_vs_dem(self.ds, {f"{k} (Table 1)": (self.models[k], c) for k, c in KINDS.items()})
 
     def summary(self) -> str:
-        """The RMS distances and the runs they are taken over, one line."""
+        """The RMS distances and the runs they are taken over, one line.
+
+        Returns
+        -------
+        str
+            R, theta, the phibar used, the RMS per flux kind and the series' missing phibar.
+        """
         used = [float(pb) for pb in self.ds.phibar.values[self.good]]
         return (f"R = {self.R:g}, θ = {self.theta:g}°: RMS(model - DEM) over phibar {used}: "
                 + ", ".join(f"{k} {v:.3f}" for k, v in self.rms.items())

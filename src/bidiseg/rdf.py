@@ -349,7 +349,7 @@ def running_mean(r: ArrayLike, g: ArrayLike, width: float, mode: str = "same") -
     width : float
         Width of the window in d^s.
     mode : {"same", "valid"}
-        As :func:`numpy.convolve`: ``"same"`` keeps one value per bin (windows at the ends run past the data,
+        As ``numpy.convolve``: ``"same"`` keeps one value per bin (windows at the ends run past the data,
         counted as zeros); ``"valid"`` keeps only the windows inside the given r.
 
     Returns

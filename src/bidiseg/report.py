@@ -6,13 +6,20 @@ import json
 
 import xarray as xr
 
+__all__ = ["Shown", "banner_model", "provenance", "banner", "plot_model_vs_dem", "render_snapshot", "hue_shift_bands",
+           "verdicts"]
+
 
 class Shown(str):
     """Markdown already displayed where it was made: a banner shows wherever its line sits in a cell (seven
-    pages once lost theirs by not ending the cell with it); as a cell's last value it displays nothing more."""
+    pages once lost theirs by not ending the cell with it); as a cell's last value it displays nothing more.
+
+    It is the Markdown text itself (a ``str``).
+    """
 
     @property
     def data(self) -> str:
+        """The Markdown text."""
         return str(self)
 
     def _ipython_display_(self) -> None:
@@ -31,11 +38,38 @@ def _md(text: str) -> Shown:
 
 
 def banner_model(what: str):
-    """Banner for a page that uses the continuum model only (no simulation data)."""
+    """Banner for a page that uses the continuum model only (no simulation data).
+
+    Parameters
+    ----------
+    what : str
+        What of the model the page shows.
+
+    Returns
+    -------
+    Shown
+        The banner's Markdown, already displayed in a notebook.
+    """
     return _md(f"> **Provenance.** Continuum model only: {what}. No DEM data on this page.")
 
 
 def provenance(ds: xr.Dataset) -> str:
+    """The provenance of one dataset, as a Markdown paragraph.
+
+    For the paper's archive: its Zenodo DOI, the file(s) and what the record lacks; for regenerated data: tier,
+    LAMMPS and bidiseg versions, scenes, deck hashes and the steady-state detection times.  Both name where the
+    dataset was loaded from (shipped archive, local cache or Zenodo).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A dataset of the archive, with its provenance attributes.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
     a = ds.attrs
     where = {"shipped": "the archive shipped in `data/`", "cache": "the local cache", "zenodo": "the paper's Zenodo record"}
     loaded = where.get(a.get("loaded_from", ""), a.get("loaded_from", "?"))
@@ -58,7 +92,21 @@ def provenance(ds: xr.Dataset) -> str:
 
 def banner(*datasets: xr.Dataset):
     """Where a page's data came from: one line naming the source, the details (scenes, deck hashes, steady
-    times) in a collapsed dropdown."""
+    times) in a collapsed dropdown.
+
+    A dataset standing in for one the paper's record lacks (attribute ``not_in_paper_record``) is said so outside
+    the dropdown.
+
+    Parameters
+    ----------
+    *datasets : xarray.Dataset
+        The page's datasets (none: the banner says so).
+
+    Returns
+    -------
+    Shown
+        The banner's Markdown, already displayed in a notebook.
+    """
     if not datasets:
         return _md("**Provenance.** No dataset of this page is in the archive yet.")
     sources = sorted({f"from the paper's archive, Zenodo doi:{ds.attrs.get('doi')}" if ds.attrs.get("source") == "zenodo"
@@ -74,7 +122,18 @@ def banner(*datasets: xr.Dataset):
 def plot_model_vs_dem(ds: xr.Dataset, curves: dict):
     """One panel per phibar: DEM crosses and model curves (figures 14, 15, 17).
 
-    ``curves`` maps a label to (array shaped like ds.phi_s, colour).  Returns the figure."""
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A ``profiles`` series; every third d^s of its DEM phi^s is plotted.
+    curves : dict
+        Label -> (array shaped like ``ds.phi_s``, colour).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three panels a row, shared z axis.
+    """
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -106,7 +165,23 @@ def plot_model_vs_dem(ds: xr.Dataset, curves: dict):
 def render_snapshot(ax, snap: xr.Dataset, frame: int = -1, view: str = "xz"):
     """Draw one frame of a ``snapshots`` dataset as the paper's renders: large grains red, small ones white and
     partially transparent, true sizes in data units, far grains first (``view`` "xz" = side, "xy" = from above).
-    Returns the axes."""
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Where to draw.
+    snap : xarray.Dataset
+        A ``snapshots`` dataset (:func:`bidiseg.dem.products.snapshots`).
+    frame : int
+        Index of the frame (default: the last).
+    view : str
+        ``"xz"`` (side) or ``"xy"`` (from above).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``ax``.
+    """
     import numpy as np
     from matplotlib.collections import EllipseCollection
 
@@ -132,7 +207,26 @@ def render_snapshot(ax, snap: xr.Dataset, frame: int = -1, view: str = "xz"):
 def hue_shift_bands(fig, ax, edges, shift: float = 2 / 3):
     """Figure 12(c)'s stripe method on a rendered figure: rasterise ``fig`` and rotate the hue of every other band
     between ``edges`` (data z on ``ax``, top band unshifted) by ``shift`` turns (red -> blue for 2/3; white and grey
-    have no hue and stay).  Returns the rendered and the banded RGB images as float arrays."""
+    have no hue and stay).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The rendered figure.
+    ax : matplotlib.axes.Axes
+        Its axes whose data z the band edges are in.
+    edges : sequence of float
+        Band edges in data z, from the top down.
+    shift : float
+        Hue rotation in turns.
+
+    Returns
+    -------
+    ndarray
+        The rendered RGB image, floats in [0, 1].
+    ndarray
+        The same with every other band's hue rotated.
+    """
     import numpy as np
     from matplotlib.colors import hsv_to_rgb, rgb_to_hsv
 
@@ -154,7 +248,21 @@ _MARK = {"reproduced": "**reproduced**", "not_reproduced": "**NOT reproduced**",
 
 
 def verdicts(fig: str, tier: str):
-    """The claims ledger's verdicts on one page's claims (bidiseg.claims), as a table: claim, paper, ours, verdict."""
+    """The claims ledger's verdicts on one page's claims (:mod:`bidiseg.claims`), as a table: claim, paper, ours,
+    verdict.
+
+    Parameters
+    ----------
+    fig : str
+        The page's figure, as claims register it (:class:`bidiseg.claims.Claim` ``figure``, e.g. ``"fig14"``).
+    tier : str
+        The tier whose data is judged (:func:`bidiseg.claims.evaluate`).
+
+    Returns
+    -------
+    Shown
+        A Markdown table (or a line saying no claim is registered), already displayed in a notebook.
+    """
     from . import claims
 
     ids = [c.id for c in claims.CLAIMS.values() if c.figure == fig]

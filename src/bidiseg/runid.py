@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, fields
 
+__all__ = ["TOL", "RunId", "listed"]
+
 #: tolerance of :meth:`RunId.matches` on every float field (phibar = 0.1 + 0.2 is the run at 0.3)
 TOL = 1e-9
 

@@ -16,6 +16,11 @@ from dataclasses import replace
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
+__all__ = ["TIERS", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
+           "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL", "tc_pair",
+           "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
+           "claim_deviation"]
+
 #: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
 TIERS: dict[str, dict] = {
     "smoke": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0, "u0": 10.0,
@@ -49,19 +54,58 @@ DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
 
 #: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains
 DEEP_BOXES = ((3, 2), (4, 2), (3, 3), (4, 3), (4, 4), (5, 4), (6, 4), (6, 5), (8, 5), (8, 6), (10, 6))
+#: deep tier: the fewest large grains a run's box must hold (:func:`deep_box`)
 DEEP_MIN_LARGE = 50
 
 
 def n_large(R: float, phibar: float, mass: float, Lx: float, Ly: float, poly_l: float = 0.1) -> float:
-    """Expected number of large grains in an Lx x Ly d^l box (rho_* = 1, uniform +-poly_l diameters)."""
+    """Expected number of large grains in an Lx x Ly d^l box (rho_* = 1, uniform +-poly_l diameters).
+
+    Parameters
+    ----------
+    R : float
+        Size ratio d^l/d^s.
+    phibar : float
+        Depth-averaged small-particle fraction.
+    mass : float
+        Mass per area, rho_* d^s (the paper: 60).
+    Lx, Ly : float
+        Lateral box, in d^l.
+    poly_l : float
+        Polydispersity of the large grains (diameters uniform in (1 +- poly_l) d^l).
+
+    Returns
+    -------
+    float
+        The large grains' mass, (1 - phibar) mass Lx Ly R^2, over the mean large-grain mass pi/6 R^3 (1 + poly_l^2).
+    """
     from math import pi
 
     return (1 - phibar) * mass * Lx * Ly * R**2 / (pi / 6 * R**3 * (1 + poly_l**2))
 
 
 def deep_box(R: float, phibar: float | None) -> tuple[int, int]:
-    """The smallest DEEP_BOXES entry with >= DEEP_MIN_LARGE large grains (an intruder run takes the smallest box;
-    R < 4 starts at 4 x 2 d^l, as mini)."""
+    """The smallest :data:`DEEP_BOXES` entry with >= :data:`DEEP_MIN_LARGE` large grains (an intruder run takes the
+    smallest box; R < 4 starts at 4 x 2 d^l, as mini).
+
+    Parameters
+    ----------
+    R : float
+        Size ratio.
+    phibar : float or None
+        Small-particle fraction; None for a single large intruder.
+
+    Returns
+    -------
+    tuple of int
+        (Lx, Ly) in d^l; the large grains are counted at the paper's mass per area
+        (:data:`bidiseg.paper.MASS_PER_AREA`, :func:`n_large`).
+
+    Raises
+    ------
+    ValueError
+        If no candidate box holds enough large grains.
+    """
     boxes = [b for b in DEEP_BOXES if R >= 4 or b != (3, 2)]
     if phibar is None:
         return boxes[0]
@@ -90,7 +134,30 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
           initial_condition: str = "small_on_top", **outputs) -> S.Scene:
     """One inclined-plane run of Table 2 (phibar None = a single large intruder, 1^-).
 
-    A ``large_on_top`` run's name ends in ``_largetop`` (§2.1's check of independence from the start)."""
+    A ``large_on_top`` run's name ends in ``_largetop`` (§2.1's check of independence from the start).
+
+    Parameters
+    ----------
+    R : float
+        Size ratio.
+    phibar : float or None
+        Small-particle fraction; None for a single large intruder.
+    theta : float
+        Slope, degrees.
+    tier : str
+        Fidelity tier, a key of :data:`TIERS` (box, mass per area, t_c, settling, steady detection, sampling).
+    seed : int
+        Random seed of the placement.
+    initial_condition : str
+        ``"small_on_top"`` or ``"large_on_top"``.
+    **outputs
+        Further :class:`bidiseg.dem.scene.Outputs` fields (e.g. ``spacetime=True``, ``snapshots=True``).
+
+    Returns
+    -------
+    Scene
+        The run, named ``chute_R<R>_phi<phibar>_th<theta>`` (``..._intruder_...`` for an intruder).
+    """
     t = TIERS[tier]
     if t["box"] == "min_large":
         Lx, Ly = deep_box(R, phibar)
@@ -118,14 +185,30 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
 #: The t_c convergence test of the deep tier (R = 6, phibar = 0.5, the deep box): the same start run for a fixed
 #: window (no steady detection) at each t_c, then sampled TC_PAIR_SAMPLES; compared by bulk Phi and phi^s(z)
 TC_PAIR_TC = (0.04, 0.02, 0.01)
+#: the fixed flow window of each t_c run, (d^s/g)^(1/2)
 TC_PAIR_WINDOW = 300.0
+#: the t_c runs' sampling: (number of samples, time between them)
 TC_PAIR_SAMPLES = (10, 20.0)
 #: t_c is converged when halving it changes the bulk Phi by less than this (and phi^s by less than its noise)
 TC_BULK_PHI_TOL = 0.01
 
 
 def tc_pair(t_c: float) -> S.Scene:
-    """One member of the deep tier's t_c convergence series: R = 6, phibar = 0.5, 25 degrees, at contact time t_c."""
+    """One member of the deep tier's t_c convergence series: R = 6, phibar = 0.5, 25 degrees, at contact time t_c.
+
+    The deep tier's chute, run for a fixed window of :data:`TC_PAIR_WINDOW` (steady detection off) and sampled
+    :data:`TC_PAIR_SAMPLES`.
+
+    Parameters
+    ----------
+    t_c : float
+        Binary collision time, (d^s/g)^(1/2).
+
+    Returns
+    -------
+    Scene
+        The run ``tcpair_R6_phi0.5_tc<t_c>``.
+    """
     base = chute(6, 0.5, 25, "deep")
     n, every = TC_PAIR_SAMPLES
     return replace(base, name=f"tcpair_R6_phi0.5_tc{_fmt(t_c)}", contact=S.Contact(t_c=t_c),
@@ -134,7 +217,22 @@ def tc_pair(t_c: float) -> S.Scene:
 
 
 def shear(Phi: float, tier: str, seed: int = 1) -> S.Scene:
-    """A Lees–Edwards run of §3.2: R = 6, phi_s = 0.5, monodisperse large, +-10 % small, Phi given."""
+    """A Lees–Edwards run of §3.2: R = 6, phi_s = 0.5, monodisperse large, +-10 % small, Phi given.
+
+    Parameters
+    ----------
+    Phi : float
+        Solids fraction of the box.
+    tier : str
+        Fidelity tier, a key of :data:`SHEAR_TIERS` (box, t_c, strain, sampling).
+    seed : int
+        Random seed of the placement.
+
+    Returns
+    -------
+    Scene
+        The run ``shear_R6_Phi<Phi>``, sheared at gammadot = 1 to the tier's strain.
+    """
     t = SHEAR_TIERS[tier]
     Lx, Ly, Lz = t["box"]
     n, every = t["samples"]
@@ -160,7 +258,20 @@ LONG_SHEAR: dict[str, dict] = {
 
 
 def long_shear(tier: str, Phi: float = 0.63) -> S.Scene:
-    """The long Lees–Edwards box of a tier (name ``shear_R6_Phi0.63_Lx24`` at mini): Lx from LONG_SHEAR."""
+    """The long Lees–Edwards box of a tier (name ``shear_R6_Phi0.63_Lx24`` at mini): Lx from LONG_SHEAR.
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier, a key of :data:`LONG_SHEAR`.
+    Phi : float
+        Solids fraction of the box.
+
+    Returns
+    -------
+    Scene
+        :func:`shear` with the tier's long box and strain.
+    """
     base = shear(Phi, tier)
     Lx, Ly, Lz = LONG_SHEAR[tier]["box"]
     strain = LONG_SHEAR[tier]["strain"]
@@ -169,7 +280,27 @@ def long_shear(tier: str, Phi: float = 0.63) -> S.Scene:
 
 
 def catalogue(tier: str) -> dict[str, S.Scene]:
-    """Every run of Table 2 and the Lees–Edwards runs, at one tier."""
+    """Every run of Table 2 and the Lees–Edwards runs, at one tier.
+
+    Table 2's chutes (from both starts where the tier has ``both_ics``), the phibar = 0.7 chutes of figure 3 that
+    Table 2 lacks, the Lees–Edwards boxes of §3.2 (and the long box) at a tier of :data:`SHEAR_TIERS`, and at the
+    deep tier the t_c series (:func:`tc_pair`).
+
+    Parameters
+    ----------
+    tier : str
+        Fidelity tier, a key of :data:`TIERS`.
+
+    Returns
+    -------
+    dict
+        Scene name -> :class:`bidiseg.dem.scene.Scene`.
+
+    Raises
+    ------
+    ValueError
+        For an unknown tier.
+    """
     if tier not in TIERS:
         raise ValueError(f"tier must be one of {sorted(TIERS)}, got {tier!r}")
     out: dict[str, S.Scene] = {}

@@ -5,7 +5,7 @@ Those live outside the repository; when the machine is not kept, a run that span
 from t = 0.  :func:`save` packs each unfinished run into ``data/inflight/<run>.tar.xz`` (a consistent
 snapshot: the restart and the state of one and the same chunk) and records its SHA-256 in
 ``data/inflight/MANIFEST.json``; :func:`restore` unpacks one, verified, into an empty run directory, which
-``run.regenerate`` does by itself when the directory is missing.
+:func:`bidiseg.dem.run.regenerate` does by itself when the directory is missing.
 """
 
 from __future__ import annotations
@@ -21,12 +21,20 @@ from pathlib import Path
 
 from ..cbook import sha256 as file_sha256
 
+__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all"]
+
 #: the files a run resumes from (``placement.data`` is only needed for a fresh start)
 RESUME_FILES = ("scene.json", "provenance.json", "state.json", "restart.bin")
 
 
 def inflight_root() -> Path:
-    """``BIDISEG_INFLIGHT``, else ``data/inflight`` beside the archive (see ``bidiseg.data.archive_root``)."""
+    """``BIDISEG_INFLIGHT``, else ``data/inflight`` beside the archive (see :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    Path
+        The directory holding the checkpoints and their ``MANIFEST.json``.
+    """
     env = os.environ.get("BIDISEG_INFLIGHT")
     if env:
         return Path(env)
@@ -92,6 +100,27 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     """Checkpoint every unfinished run under ``runs`` into ``dest``; return the archives written.
 
     With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed.
+    A run without a ``restart.bin`` yet is skipped.  Each archive's SHA-256, size, stage, wall time, number of
+    samples and time of saving are recorded in ``dest/MANIFEST.json``.
+
+    Parameters
+    ----------
+    runs : Path
+        The directory of run directories.
+    dest : Path, optional
+        Where the checkpoints go; default :func:`inflight_root`.
+    prune : bool
+        Remove the checkpoints of finished runs.
+
+    Returns
+    -------
+    list of Path
+        The ``<run>.tar.xz`` archives written.
+
+    Raises
+    ------
+    CheckpointError
+        If a run's restart and state cannot be read from one and the same chunk (the run keeps writing).
     """
     dest = Path(dest or inflight_root())
     dest.mkdir(parents=True, exist_ok=True)
@@ -122,8 +151,26 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
 def restore(run: Path, src: Path | None = None) -> bool:
     """Unpack the checkpoint of ``run`` (matched by directory name) if one exists; return True if unpacked.
 
-    Refuses (``CheckpointError``) to unpack over an existing run directory that holds a state, or an archive
-    whose SHA-256 differs from its manifest entry."""
+    Refuses (:class:`CheckpointError`) to unpack over an existing run directory that holds a state, or an archive
+    whose SHA-256 differs from its manifest entry.  An existing empty directory is replaced.
+
+    Parameters
+    ----------
+    run : Path
+        The run directory to restore; its name is the checkpoint's.
+    src : Path, optional
+        Where the checkpoints are; default :func:`inflight_root`.
+
+    Returns
+    -------
+    bool
+        True if a checkpoint was unpacked, False if there is none for ``run``.
+
+    Raises
+    ------
+    CheckpointError
+        As above.
+    """
     src = Path(src or inflight_root())
     entry = _manifest(src).get(run.name)
     if entry is None:
@@ -148,11 +195,22 @@ def restore(run: Path, src: Path | None = None) -> bool:
 
 
 def verify_restart(run: Path) -> None:
-    """Raise ``CheckpointError`` if ``run/restart.bin`` differs from the SHA-256 its state records.
+    """Raise :class:`CheckpointError` if ``run/restart.bin`` differs from the SHA-256 its state records.
 
     The message names the recovering command.  States written before checksums existed carry none and pass
     (their checksum is added at the next write).  The worker writes the state before it renames
-    ``restart.tmp`` to ``restart.bin``; a run interrupted between the two is completed here."""
+    ``restart.tmp`` to ``restart.bin``; a run interrupted between the two is completed here.
+
+    Parameters
+    ----------
+    run : Path
+        A run directory with ``state.json`` and ``restart.bin``.
+
+    Raises
+    ------
+    CheckpointError
+        If neither ``restart.bin`` nor ``restart.tmp`` has the recorded checksum.
+    """
     state = json.loads((run / "state.json").read_text())
     want = state.get("restart_sha256")
     if want is None or file_sha256(run / "restart.bin") == want:
@@ -168,7 +226,25 @@ def verify_restart(run: Path) -> None:
 
 
 def restore_all(runs: Path, src: Path | None = None) -> list[Path]:
-    """Restore every checkpoint in ``src`` whose run directory under ``runs`` holds no run yet."""
+    """Restore every checkpoint in ``src`` whose run directory under ``runs`` holds no run yet.
+
+    Parameters
+    ----------
+    runs : Path
+        The directory of run directories.
+    src : Path, optional
+        Where the checkpoints are; default :func:`inflight_root`.
+
+    Returns
+    -------
+    list of Path
+        The run directories restored.
+
+    Raises
+    ------
+    CheckpointError
+        If an archive does not match its manifest checksum (see :func:`restore`).
+    """
     src = Path(src or inflight_root())
     out = []
     for name in sorted(_manifest(src)):

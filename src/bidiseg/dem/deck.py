@@ -27,11 +27,13 @@ def pair_commands(scene: Scene) -> list[str]:
     Parameters
     ----------
     scene : Scene
+        The run (its contact law and size ratio).
 
     Returns
     -------
     list of str
-        ``pair_style granular`` and one ``pair_coeff`` per species pair (:meth:`Contact.pair_commands`).
+        ``pair_style granular`` and one ``pair_coeff`` per species pair
+        (:meth:`bidiseg.dem.scene.Contact.pair_commands`).
     """
     return scene.contact.pair_commands(scene.particles.R)
 
@@ -42,12 +44,14 @@ def wall_commands(scene: Scene, group: str = "all") -> list[str]:
     Parameters
     ----------
     scene : Scene
+        The run (its contact law).
     group : str
         The LAMMPS group it acts on.
 
     Returns
     -------
     list of str
+        One ``fix wall/gran`` command (:meth:`bidiseg.dem.scene.Contact.wall_command`).
     """
     return [scene.contact.wall_command(group)]
 
@@ -59,6 +63,7 @@ def setup_commands(scene: Scene, data_file: str | None, restart_file: str | None
     Parameters
     ----------
     scene : Scene
+        The run.
     data_file : str or None
         The placement data file of a fresh run.
     restart_file : str, optional
@@ -67,6 +72,7 @@ def setup_commands(scene: Scene, data_file: str | None, restart_file: str | None
     Returns
     -------
     list of str
+        LAMMPS input lines, in order.
     """
     cmds = ["units lj", "atom_style sphere", "atom_modify map array", "dimension 3"]
     # never split along z: for a chute, the tall, mostly empty direction
@@ -94,6 +100,7 @@ def deck_text(scene: Scene) -> str:
     Parameters
     ----------
     scene : Scene
+        The run.
 
     Returns
     -------
@@ -107,5 +114,16 @@ def deck_text(scene: Scene) -> str:
 
 
 def deck_hash(scene: Scene) -> str:
-    """The first 16 hex digits of the sha256 of :func:`deck_text`."""
+    """The first 16 hex digits of the sha256 of :func:`deck_text`.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+
+    Returns
+    -------
+    str
+        16 hex digits, recorded with each launch in the run's provenance.
+    """
     return hashlib.sha256(deck_text(scene).encode()).hexdigest()[:16]

@@ -16,6 +16,10 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
+__all__ = ["LAMMPS_PIN", "preload_mpi", "environment", "mpiexec", "LAUNCHER_ENV", "LAUNCHER_FIELDS", "check_launcher",
+           "resolve_launcher", "launch_line", "lammps_version"]
+
+#: the version of the pip ``lammps`` package the DEM extra installs
 LAMMPS_PIN = "2025.7.22.4.0"
 
 
@@ -29,12 +33,30 @@ def _mpi_libdir() -> Path:
 
 
 def preload_mpi() -> None:
-    """Load libmpi.so.12 globally so that ``import lammps`` finds it."""
+    """Load libmpi.so.12 globally so that ``import lammps`` finds it.
+
+    Raises
+    ------
+    RuntimeError
+        If libmpi.so.12 is not in the environment's ``lib`` (the mpich wheel is not installed).
+    """
     ctypes.CDLL(str(_mpi_libdir() / "libmpi.so.12"), mode=ctypes.RTLD_GLOBAL)
 
 
 def environment(threads: int = 1) -> dict[str, str]:
-    """Environment for a LAMMPS child process: loader path, OpenMP threads (passive waiting, see facts)."""
+    """Environment for a LAMMPS child process: loader path, OpenMP threads (passive waiting, see facts).
+
+    Parameters
+    ----------
+    threads : int
+        OpenMP threads (``OMP_NUM_THREADS``).
+
+    Returns
+    -------
+    dict
+        A copy of ``os.environ`` with the mpich library directory prepended to ``LD_LIBRARY_PATH``,
+        ``OMP_NUM_THREADS`` and ``OMP_WAIT_POLICY=PASSIVE``.
+    """
     env = dict(os.environ)
     libdir = str(_mpi_libdir())
     env["LD_LIBRARY_PATH"] = libdir + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH") else "")
@@ -44,6 +66,18 @@ def environment(threads: int = 1) -> dict[str, str]:
 
 
 def mpiexec() -> str:
+    """The ``mpiexec`` to start a multi-rank worker with: the environment's own (the mpich wheel's), else PATH's.
+
+    Returns
+    -------
+    str
+        Path of the executable.
+
+    Raises
+    ------
+    RuntimeError
+        If there is none.
+    """
     exe = Path(sys.prefix) / "bin" / "mpiexec"
     if exe.exists():
         return str(exe)
@@ -103,7 +137,23 @@ def check_launcher(template: str, name: str = "--launcher") -> list[str]:
 
 def resolve_launcher(flag: str | None = None) -> str | None:
     """The launcher template in force: ``flag`` (``--launcher``) if given, else ``$BIDISEG_LAUNCHER`` if set and
-    not blank, else None (``mpiexec`` from the mpich wheel).  The template is checked (:func:`check_launcher`)."""
+    not blank, else None (``mpiexec`` from the mpich wheel).  The template is checked (:func:`check_launcher`).
+
+    Parameters
+    ----------
+    flag : str, optional
+        The ``--launcher`` value.
+
+    Returns
+    -------
+    str or None
+        The template, or None for ``mpiexec``.
+
+    Raises
+    ------
+    ValueError
+        If the template in force is malformed (:func:`check_launcher`).
+    """
     if flag is not None:
         check_launcher(flag, "--launcher")
         return flag
@@ -144,7 +194,15 @@ def launch_line(ranks: int, module_args: list[str], launcher: str | None = None,
 
 @lru_cache(maxsize=1)
 def lammps_version() -> str:
-    """The LAMMPS version string of the installed library (e.g. '22 Jul 2025 / 20250722')."""
+    """The LAMMPS version string of the installed library (e.g. '22 Jul 2025 / 20250722').
+
+    Starts (and closes) one LAMMPS instance on the first call; the result is cached.
+
+    Returns
+    -------
+    str
+        ``lammps.version()`` as a string.
+    """
     preload_mpi()
     import lammps
 

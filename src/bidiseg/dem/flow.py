@@ -120,7 +120,7 @@ class Flow(ABC):
         return cls.from_name(spec.get("kind"))(**spec)
 
     def spec(self) -> dict:
-        """The flow's fields as a dict, without the :attr:`keyless_defaults` that hold their default.
+        """The flow's fields as a dict, without the ``keyless_defaults`` that hold their default.
 
         Returns
         -------

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Placement", "place", "write_data", "draw_diameters", "lattice", "monolayer", "SMALL", "LARGE"]
 
+#: the LAMMPS atom types of the small and the large grains
 SMALL, LARGE = Species.SMALL, Species.LARGE  # LAMMPS atom types
 
 
@@ -33,12 +34,12 @@ class Placement:
 
     Attributes
     ----------
-    x : ndarray, shape (N, 3)
-        Positions in d^s.
-    d : ndarray, shape (N,)
-        Diameters in d^s.
-    type : ndarray, shape (N,)
-        Atom types (:class:`~bidiseg.dem.species.Species`).
+    x : ndarray
+        Positions in d^s, shape (N, 3).
+    d : ndarray
+        Diameters in d^s, shape (N,).
+    type : ndarray
+        Atom types, shape (N,) (:class:`~bidiseg.dem.species.Species`).
     box : tuple of float
         Lx, Ly, Lz in d^s.
     n_base : int
@@ -122,6 +123,17 @@ def lattice(d: np.ndarray, Lx: float, Ly: float, z0: float, rng: np.random.Gener
 def monolayer(d: np.ndarray, Lx: float, Ly: float, rng: np.random.Generator, max_tries: int = 200_000) -> np.ndarray:
     """Random sequential addition of spheres of diameters ``d`` resting on z = 0 (centres at z = d/2), no two
     overlapping under x-y periodicity.
+
+    Parameters
+    ----------
+    d : ndarray
+        Diameters in d^s, placed in this order.
+    Lx, Ly : float
+        Lateral box in d^s.
+    rng : numpy.random.Generator
+        For the trial positions (uniform in the box).
+    max_tries : int
+        Trial positions allowed for all spheres together.
 
     Returns
     -------

@@ -21,9 +21,11 @@ from .species import Species
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
            "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
-           "merge_series", "run_summary", "compare_runs"]
+           "merge_series", "run_summary", "compare_runs", "HISTORY_VARS", "flow_history", "tc_run",
+           "INITIAL_CONDITIONS", "PER_START_VARS", "PER_SAMPLE_VARS", "runs_in", "two_sided_series"]
 
-DZ = 0.1  # profile grid spacing, d^s
+#: profile grid spacing, d^s
+DZ = 0.1
 
 
 def read_dump(path: Path) -> dict[str, np.ndarray]:
@@ -95,7 +97,18 @@ def _large(d: dict) -> np.ndarray:
 
 
 def base_top(run_dir: Path) -> float:
-    """Height of the top of the frozen base: the 95th percentile of z_i + d_i/2 over the base grains."""
+    """Height of the top of the frozen base: the 95th percentile of z_i + d_i/2 over the base grains.
+
+    Parameters
+    ----------
+    run_dir : Path
+        A chute run, with the base dump ``dumps/base.txt``.
+
+    Returns
+    -------
+    float
+        The base top in the simulation's z coordinate (d^s): the origin of z in a chute run's products.
+    """
     base = read_dump(run_dir / "dumps" / "base.txt")
     return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
 
@@ -325,7 +338,18 @@ PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "t_sample")
 
 def runs_in(ds: xr.Dataset) -> set[tuple[float, str]]:
     """The (phibar, initial condition) runs a series holds: per start where it has an ``initial_condition``
-    dimension (a start with no finite phi^s is absent), else one small-on-top run per phibar."""
+    dimension (a start with no finite phi^s is absent), else one small-on-top run per phibar.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A ``profiles`` series (:func:`series`), one- or two-sided.
+
+    Returns
+    -------
+    set of (float, str)
+        (phibar, ``"small_on_top"`` or ``"large_on_top"``) of each run present.
+    """
     if "phi_s_ic" not in ds.data_vars:
         return {(float(pb), "small_on_top") for pb in ds.phibar.values}
     ok = np.any(np.isfinite(ds.phi_s_ic.values), axis=-1)
@@ -339,10 +363,29 @@ def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset
     ``phi_s``, ``Phi``, ``u``, ``h``, ``bulk_Phi``, ``slip``, ``n_large`` are the mean over the starts present;
     ``<var>_ic`` keep each start's value (``phi_s_ic``, ``h_ic``, ... over ``initial_condition``), and the
     per-sample data (``phi_s_samples``, ``z_com``, ``t_sample``) gain an ``initial_condition`` dimension.  The
-    attribute ``steady_certificate`` is JSON keyed by phibar (``"0.5"``): bidiseg.steadiness.certificate of its
-    starts (each start's segregation-rate test, max |delta phi^s| between them, their noise, ``certified``).
-    The per-run attributes (scene, deck hash, wall time, ...) hold, per phibar, an object keyed by start.
-    A phibar run from one start only is kept, with NaN for the other, and is never certified."""
+    attribute ``steady_certificate`` is JSON keyed by phibar (``"0.5"``): :func:`bidiseg.steadiness.certificate`
+    of its starts (each start's segregation-rate test, the largest absolute difference of phi^s between them, their
+    noise, ``certified``).  The per-run attributes (scene, deck hash, wall time, ...) hold, per phibar, an object
+    keyed by start.  A phibar run from one start only is kept, with NaN for the other, and is never certified.
+
+    Parameters
+    ----------
+    run_dirs : list of Path
+        Finished chute runs sharing R, theta, tier and c; at most one per (phibar, initial condition).
+    c : float, optional
+        Coarse-graining width in d^s (default 0.8 d^l).
+
+    Returns
+    -------
+    xarray.Dataset
+        The ``profiles`` schema with an ``initial_condition`` dimension (:data:`INITIAL_CONDITIONS`, both always
+        present, NaN for a start not run).
+
+    Raises
+    ------
+    ValueError
+        If the starts' series differ in R, theta, tier or c.
+    """
     from .. import steadiness
 
     by_ic: dict[str, list[Path]] = {}
@@ -503,6 +546,11 @@ def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c:
 
 def make_products(run_dir: Path) -> list[Path]:
     """Per-run product: the coarse-grained profile, written next to the dumps (profile.nc).
+
+    Parameters
+    ----------
+    run_dir : Path
+        A finished chute run; its :func:`chute_profile` is written to ``run_dir/profile.nc``.
 
     Returns
     -------
@@ -823,6 +871,7 @@ def _provenance(scene: Scene, launch: dict) -> dict:
 #: attributes of a series dataset that hold one value per phibar: JSON lists in phibar order, or JSON objects
 #: keyed by f"{phibar:g}"
 PER_RUN_LISTS = ("seeds", "ranks", "threads", "steady_detected_at", "wall_seconds", "n_atoms")
+#: the per-run attributes held as JSON objects keyed by f"{phibar:g}" (the others, :data:`PER_RUN_LISTS`, as lists)
 PER_RUN_DICTS = ("scene", "deck_hash", "steady_certificate")
 
 
@@ -852,8 +901,30 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     A phibar only in ``new`` is added; one in both is taken from ``new`` only when ``replace_if(phibar, new_run)``
     says so (``bidiseg archive`` passes the steady gate, bidiseg.steadiness.series_gate; the default here, for
     series without per-sample data, is the worker's detector: ``steady_detected_at`` not null), else the archived
-    run is kept.  Both must share R, theta, tier and the coarse-graining width.  Returns the merged dataset and a
-    log line per phibar decided."""
+    run is kept.  Both must share R, theta, tier and the coarse-graining width.
+
+    Parameters
+    ----------
+    old : xarray.Dataset
+        The archived series.
+    new : xarray.Dataset
+        The newly assembled series (its attributes and non-phibar coordinates are the merged series').
+    replace_if : callable, optional
+        ``replace_if(phibar, run) -> bool``, ``run`` being the new run's per-run attributes
+        (:data:`PER_RUN_LISTS`, :data:`PER_RUN_DICTS`) as a dict.
+
+    Returns
+    -------
+    xarray.Dataset
+        The merged series, phibar sorted.
+    list of str
+        One log line per phibar of ``new``: added, replaced, or the archived run kept.
+
+    Raises
+    ------
+    ValueError
+        If the series differ in R, theta, tier or c, or a variable does not have phibar as its first dimension.
+    """
     def differ(x, y) -> bool:
         try:
             return abs(float(x) - float(y)) > 1e-9 * max(1.0, abs(float(x)))
@@ -911,7 +982,21 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
 
 def run_summary(run_dir: Path, c: float | None = None) -> dict:
     """One finished chute run as the steady-state tests see it (from :func:`chute_profile`): per-sample phi^s(z),
-    the large grains' centre of mass per sample, the flow quality and the run's cost."""
+    the large grains' centre of mass per sample, the flow quality and the run's cost.
+
+    Parameters
+    ----------
+    run_dir : Path
+        A finished chute run.
+    c : float, optional
+        Coarse-graining width in d^s; default 0.8 d^l.
+
+    Returns
+    -------
+    dict
+        Arrays ``z``, ``phi_s``, ``phi_s_samples``, ``z_com``, ``t_sample``; floats ``h``, ``bulk_Phi``, ``slip``,
+        ``n_large``; and ``name``, ``wall_seconds``, ``n_atoms``, ``t_c``, ``steady_at`` from the run's attributes.
+    """
     p = chute_profile(Path(run_dir), c)
     out = {k: p[k].values for k in ("z", "phi_s", "phi_s_samples", "z_com", "t_sample")}
     out |= {k: float(p[k]) for k in ("h", "bulk_Phi", "slip", "n_large")}
@@ -931,8 +1016,8 @@ def compare_runs(a: dict | xr.Dataset, b: dict | xr.Dataset) -> dict:
     -------
     dict
         ``delta_bulk_Phi`` (absolute), ``max_abs_delta_phi_s``, ``rms_delta_phi_s``, ``noise``, ``chi``, ``agree``
-        (chi <= K_SIGMA) and ``converged``: the change of bulk Phi below catalogue.TC_BULK_PHI_TOL and the
-        profiles agreeing.
+        (chi <= :data:`bidiseg.steadiness.K_SIGMA`) and ``converged``: the change of bulk Phi below
+        :data:`bidiseg.dem.catalogue.TC_BULK_PHI_TOL` and the profiles agreeing.
     """
     from .. import steadiness
     from .catalogue import TC_BULK_PHI_TOL

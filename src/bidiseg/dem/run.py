@@ -18,27 +18,55 @@ __all__ = ["run_dir", "expected_time", "state", "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
-    """The run directory of ``scene`` under ``root``: ``<name>-<tier>-<key>``."""
-    return Path(root) / f"{scene.name}-{scene.tier}-{scene.key()}"
-
-
-def expected_time(scene: Scene) -> float:
-    """Upper bound of the simulated time of a run, for the progress bar (:meth:`Flow.expected_time`: for a chute
-    settle + t_max + sampling, for a shear box compress + t_max).
+    """The run directory of ``scene`` under ``root``: ``<name>-<tier>-<key>``.
 
     Parameters
     ----------
     scene : Scene
+        The run.
+    root : Path
+        The directory of run directories.
+
+    Returns
+    -------
+    Path
+        ``root/<name>-<tier>-<key>`` (:meth:`bidiseg.dem.scene.Scene.key`); it need not exist.
+    """
+    return Path(root) / f"{scene.name}-{scene.tier}-{scene.key()}"
+
+
+def expected_time(scene: Scene) -> float:
+    """Upper bound of the simulated time of a run, for the progress bar (:meth:`bidiseg.dem.flow.Flow.expected_time`:
+    for a chute settle + t_max + sampling, for a shear box compress + t_max).
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
 
     Returns
     -------
     float
+        Simulated time, (d^s/g)^(1/2) (a shear box: 1/gammadot).
     """
     return scene.flow.expected_time(scene)
 
 
 def state(scene: Scene, root: Path) -> dict | None:
-    """The run's ``state.json``, or None before its worker first saved."""
+    """The run's ``state.json``, or None before its worker first saved.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+    root : Path
+        The directory of run directories.
+
+    Returns
+    -------
+    dict or None
+        The worker's state (``stage``, ``history``, ``samples``, ``wall``, ...), or None.
+    """
     p = run_dir(scene, root) / "state.json"
     return json.loads(p.read_text()) if p.exists() else None
 
@@ -82,6 +110,40 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
     ``max_seconds`` stops the worker after that much wall time (its last restart survives: run again to resume).
     ``launcher`` is a template such as ``"srun -n {ranks}"`` that starts the worker instead of ``mpiexec -n ranks``
     (default: ``$BIDISEG_LAUNCHER`` if set; see :func:`bidiseg.dem.engine.check_launcher`).
+
+    A missing run directory is first restored from its committed checkpoint, if any
+    (:func:`bidiseg.dem.checkpoint.restore`); each launch is appended to the run's ``provenance.json``.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+    root : Path
+        The directory of run directories (the run's is :func:`run_dir`).
+    ranks : int
+        MPI ranks.
+    threads : int
+        OpenMP threads per rank.
+    progress : bool
+        Show a progress bar in simulated time.
+    max_seconds : float, optional
+        Wall-time limit of this launch, in seconds.
+    launcher : str, optional
+        Launcher template, e.g. ``"srun -n {ranks}"``.
+
+    Returns
+    -------
+    Path
+        The run directory (finished, or stopped by ``max_seconds``).
+
+    Raises
+    ------
+    ValueError
+        If the launcher's program is not on PATH.
+    RuntimeError
+        If the directory holds a different scene, or the worker failed (the message ends with its stderr).
+    bidiseg.dem.checkpoint.CheckpointError
+        If the committed checkpoint restored into a missing run directory does not match its checksum.
     """
     launcher = _launcher_or_none(launcher)  # a bad template fails before any run directory is made
     d = run_dir(scene, root)

@@ -3,7 +3,7 @@
 A :class:`Scene` is one flow effect (a :class:`~bidiseg.dem.flow.Flow`: :class:`InclinedPlane` or
 :class:`SimpleShear`, found by kind in the flow registry), one :class:`ParticleSet`, one :class:`Contact` law and
 the :class:`Outputs` it asks for.  The LAMMPS deck
-(:mod:`.deck`) is assembled from these and nothing else: a scene that asks for no velocity dumps none; a
+(:mod:`bidiseg.dem.deck`) is assembled from these and nothing else: a scene that asks for no velocity dumps none; a
 simple-shear scene has no gravity and no base.  Units: d^s = 1, rho_* = 1, g = 1 (time in (d^s/g)^1/2);
 simple shear uses gammadot = 1 (time in 1/gammadot).
 """

@@ -16,7 +16,9 @@ __all__ = ["Species", "sphere_mass"]
 class Species(IntEnum):
     """LAMMPS atom type of each species: small grains (mean diameter d^s = 1) and large grains (d^l = R)."""
 
+    #: the small grains' atom type
     SMALL = 1
+    #: the large grains' atom type
     LARGE = 2
 
     def diameter(self, R: float) -> float:

@@ -73,22 +73,54 @@ class Worker:
 
     # -- LAMMPS helpers --
     def cmds(self, lines: list[str]) -> None:
+        """Send LAMMPS commands one by one.
+
+        Parameters
+        ----------
+        lines : list of str
+            LAMMPS input lines.
+        """
         for line in lines:
             self.lmp.command(line)
 
     def time(self) -> float:
+        """The simulated time now: the current step times dt.
+
+        Returns
+        -------
+        float
+            Time, (d^s/g)^(1/2) (a shear box: 1/gammadot).
+        """
         return float(self.lmp.get_thermo("step")) * self.dt
 
     def run_for(self, duration: float, first: bool) -> float:
         """Run ``duration`` with a full setup every chunk.  Skipping it ("run N pre no") is unsafe here:
         fix deform takes its tilt from the start of each run and resets it only in setup, so chunked Lees-Edwards
-        runs never accumulated shear; the setup costs one neighbour build per chunk of thousands of steps."""
+        runs never accumulated shear; the setup costs one neighbour build per chunk of thousands of steps.
+
+        Parameters
+        ----------
+        duration : float
+            Simulated time to run (rounded to whole steps of dt).
+        first : bool
+            Whether this is the first chunk of a stage (unused: every chunk is set up in full).
+
+        Returns
+        -------
+        float
+            The wall time the chunk took, in seconds.
+        """
         steps = int(round(duration / self.dt))
         t0 = time.perf_counter()
         self.lmp.command(f"run {steps} post no")
         return time.perf_counter() - t0
 
     def save(self) -> None:
+        """Write ``restart.bin`` and ``state.json`` consistently.
+
+        The restart goes to ``restart.tmp``; rank 0 then writes the state naming its SHA-256 and renames the
+        restart to ``restart.bin`` (:func:`bidiseg.dem.checkpoint.verify_restart` completes an interrupted rename).
+        """
         tmp = self.dir / "restart.tmp"
         self.lmp.command(f"write_restart {tmp}")
         if self.rank == 0:  # state first, naming the new restart's checksum: a crash between leaves both recoverable
@@ -97,12 +129,32 @@ class Worker:
             os.replace(tmp, self.dir / "restart.bin")
 
     def progress(self, wall: float, steps_atoms: float) -> None:
+        """Print one JSON progress line (rank 0): time ``t``, ``stage``, ``rate`` in atom-steps/s and ``steady``.
+
+        Parameters
+        ----------
+        wall : float
+            Wall time of the chunk just run, in seconds.
+        steps_atoms : float
+            Atom-steps done in it (atoms times steps).
+        """
         if self.rank == 0:
             line = {"t": self.time(), "stage": self.state["stage"], "rate": steps_atoms / max(wall, 1e-9),
                     "steady": self.state.get("steady_at")}
             print(json.dumps(line), flush=True)
 
     def dump(self, name: str, group: str, velocity: bool) -> None:
+        """Write ``dumps/<name>.txt`` (``write_dump custom``, sorted by id): id, type, diameter, x, y, z.
+
+        Parameters
+        ----------
+        name : str
+            File name without ``.txt``.
+        group : str
+            LAMMPS group dumped (e.g. ``flow``, ``base``, ``all``).
+        velocity : bool
+            Also write vx, vy, vz.
+        """
         cols = "id type diameter x y z" + (" vx vy vz" if velocity else "")
         tmp = self.dir / "dumps" / f"{name}.tmp"
         self.lmp.command(f"write_dump {group} custom {tmp} {cols} modify sort id")
@@ -111,7 +163,16 @@ class Worker:
 
     # -- stages --
     def start(self) -> bool:
-        """Fresh start or resume; returns True if fresh."""
+        """Fresh start or resume; returns True if fresh.
+
+        A run with a state and ``restart.bin`` resumes from the restart (verified first); otherwise the grains are
+        placed (:func:`bidiseg.dem.place.place`), written to ``placement.data`` and read by a new deck.
+
+        Returns
+        -------
+        bool
+            True for a fresh start, False for a resume.
+        """
         restart = self.dir / "restart.bin"
         if self.state is not None and restart.exists():
             verify_restart(self.dir)
@@ -129,7 +190,19 @@ class Worker:
 
     def steady_reached(self, t: float) -> bool:
         """Plateau of ``state["history"]`` ([t, vx, com] rows): the means over the last two windows differ by
-        < rel_velocity (velocity) and < com d^l (the large grains' centre of mass)."""
+        < rel_velocity (velocity) and < com d^l (the large grains' centre of mass).
+
+        Parameters
+        ----------
+        t : float
+            The time now; never steady before ``stage_start + max(t_min, 2 window)``.
+
+        Returns
+        -------
+        bool
+            True when both the velocity and the centre of mass have reached a plateau
+            (:class:`bidiseg.dem.scene.Steady`).
+        """
         s = self.scene.steady
         h = np.array(self.state["history"])
         t0 = self.state["stage_start"]
@@ -153,6 +226,13 @@ class Worker:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """The command line ``python -m bidiseg.dem.worker RUN_DIR [--threads N]``: run the worker to the end.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+    """
     ap = argparse.ArgumentParser(prog="python -m bidiseg.dem.worker")
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--threads", type=int, default=1)

@@ -27,7 +27,9 @@ if TYPE_CHECKING:
 __all__ = ["InclinedPlane", "BASES", "INITIAL_CONDITIONS", "MIXED_BASE_AREA_FRACTION", "MIXED_BASE_FILL",
            "mixed_base", "layered_base"]
 
+#: the kinds of frozen base (:class:`InclinedPlane` ``base``)
 BASES = ("layered", "mixed")
+#: §2.1's two starts: small grains on top of the large, or the reverse
 INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
 
 #: The mixed base (§2.1): area fraction of its large-grain monolayer, and the fraction of the voids of the slab
@@ -71,7 +73,22 @@ def layered_base(rng: np.random.Generator, R: float, poly_l: float, poly_s: floa
                  thickness: float):
     """The mini-era base: a 50/50 (by volume) mixture of ``thickness`` d^l at Phi ~ 0.6, large lattice first.
 
-    Parameters and returns as :func:`mixed_base`; ``thickness`` is in d^l.
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    R : float
+        Size ratio.
+    poly_l, poly_s : float
+        Polydispersity of the large and small grains (diameters uniform in d (1 +- poly)).
+    Lx, Ly : float
+        Lateral box in d^s.
+    thickness : float
+        Thickness of the base in d^l (its volume, 0.6 thickness R Lx Ly, is half large, half small).
+
+    Returns
+    -------
+    tuple
+        (positions (N, 3), diameters, atom types, top of the placed base), as :func:`mixed_base`.
     """
     Vb = 0.6 * thickness * R * Lx * Ly
     db_l = draw_diameters(rng, R, poly_l, 0.5 * Vb)
