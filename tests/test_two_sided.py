@@ -211,3 +211,27 @@ def test_the_tc_comparison_rejects_a_different_state(tmp_path):
     assert not cmp["agree"] and not cmp["converged"] and cmp["chi"] > 2
     denser = dict(b, bulk_Phi=b["bulk_Phi"] + catalogue.TC_BULK_PHI_TOL)
     assert products.compare_runs(a, denser)["agree"] and not products.compare_runs(a, denser)["converged"]
+
+
+def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypatch):
+    """steadiness.certificate_rows gives one row per phibar and start; report.deep_tier draws a stored deep series
+    and says what is missing otherwise."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from bidiseg import data, graph, report, steadiness
+
+    runs, root = tmp_path / "runs", tmp_path / "archive"
+    root.mkdir()
+    _fake_run(runs, "small_on_top", seed=1)
+    _fake_run(runs, "large_on_top", drift=1.0, seed=2)
+    ds = products.series(sorted(runs.iterdir()))
+    rows = steadiness.certificate_rows(ds)
+    assert [(r["start"], r["rate_test"], r["certified"]) for r in rows] == [
+        ("small_on_top", "passed", False), ("large_on_top", "failed", False)]
+    empty = report.deep_tier("fig14")
+    assert "not in the archive yet" in empty
+    graph.archive_finished("deep", runs, root)
+    monkeypatch.setattr(data, "archive_root", lambda: root)
+    table = report.deep_tier("fig14")
+    assert list(table.start) == ["small_on_top", "large_on_top"] and not table.certified.any()

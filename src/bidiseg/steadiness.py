@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
-           "series_gate", "K_SIGMA"]
+           "series_gate", "certificate_rows", "K_SIGMA"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -269,3 +269,39 @@ def series_gate(ds, phibar: float) -> tuple[bool, str]:
         return True, "steady"
     return False, (f"not steady: large-grain centre of mass drifts {rt.com_drift:+.2f} +- {rt.com_noise:.2f} d^s over "
                    f"the samples, halves differ by chi = {rt.halves.chi:.1f}")
+
+
+def certificate_rows(ds) -> list[dict]:
+    """One row per phibar and start of a two-sided profiles series (:func:`bidiseg.dem.products.two_sided_series`):
+    the start's flow quality and rate test, and its phibar's certificate.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series with an ``initial_condition`` dimension and ``steady_certificate``.
+
+    Returns
+    -------
+    list of dict
+        ``phibar``, ``start``, ``h``, ``bulk_Phi``, ``slip``, ``n_large``, ``rate_test`` (passed / failed / not run),
+        ``com_drift`` (d^s over the samples), ``certified``, ``max_abs_delta_phi_s``, ``noise``, ``chi``.
+    """
+    import json
+
+    if "initial_condition" not in ds.dims:
+        raise ValueError("not a two-sided series (no initial_condition dimension)")
+    certs = json.loads(ds.attrs.get("steady_certificate", "{}"))
+    rows = []
+    for pb in ds.phibar.values:
+        cert = certs.get(f"{pb:g}", {})
+        for ic in ds.initial_condition.values:
+            one = ds.sel(phibar=pb, initial_condition=ic)
+            rt = cert.get("rate_tests", {}).get(str(ic))
+            rows.append({"phibar": float(pb), "start": str(ic), "h": float(one.h_ic), "bulk_Phi": float(one.bulk_Phi_ic),
+                         "slip": float(one.slip_ic), "n_large": float(one.n_large_ic),
+                         "rate_test": "not run" if rt is None else ("passed" if rt["steady"] else "failed"),
+                         "com_drift": np.nan if rt is None else rt["com_drift"],
+                         "certified": bool(cert.get("certified", False)),
+                         "max_abs_delta_phi_s": cert.get("max_abs_delta_phi_s", np.nan),
+                         "noise": cert.get("noise", np.nan), "chi": cert.get("chi", np.nan)})
+    return rows
