@@ -7,7 +7,7 @@ import json
 import xarray as xr
 
 __all__ = ["Shown", "banner_model", "provenance", "banner", "plot_model_vs_dem", "render_snapshot", "hue_shift_bands",
-           "verdicts"]
+           "verdicts", "deep_tier"]
 
 
 class Shown(str):
