@@ -112,6 +112,29 @@ def _emit_jobs(a: argparse.Namespace) -> int:
     return 0
 
 
+def _status(a: argparse.Namespace) -> int:
+    from .dem.run import status
+
+    runs = Path(a.runs)
+    if not runs.is_dir():
+        raise UserError(f"--runs {runs}: no such directory")
+    rows = status(runs)
+    if a.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    for r in rows:
+        if "tier" not in r:
+            print(f"{r['run']}: {r['stage']}")
+            continue
+        t = "-" if r["t"] is None else f"{r['t']:.0f}"
+        flow = "" if r["u"] is None else f", mean u {r['u']:.1f}, large-grain COM {r['z_com']:.1f}"
+        steady = "" if r["steady_at"] is None else f", steady at {r['steady_at']:.0f}"
+        print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
+              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}")
+    print(f"{len(rows)} run(s) under {runs}")
+    return 0
+
+
 def _archive(a: argparse.Namespace) -> int:
     from . import graph
 
@@ -420,6 +443,10 @@ def main(argv: list[str] | None = None) -> int:
     ck.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
     ck.add_argument("--to", default=None, help="checkpoint directory (default: data/inflight of the archive)")
     ck.set_defaults(func=_checkpoint)
+    stp = sub.add_parser("status", help="where each run under --runs stands (stage, time, samples, wall, flow)")
+    stp.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
+    stp.add_argument("--json", action="store_true", help="a JSON list, one object per run")
+    stp.set_defaults(func=_status)
     ar = sub.add_parser("archive", help="store every finished profile series into data/ (with provenance)")
     ar.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
     ar.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")

@@ -14,7 +14,7 @@ from tqdm import tqdm
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import Scene
 
-__all__ = ["run_dir", "expected_time", "state", "regenerate"]
+__all__ = ["run_dir", "expected_time", "state", "status", "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
@@ -50,6 +50,42 @@ def expected_time(scene: Scene) -> float:
         Simulated time, (d^s/g)^(1/2) (a shear box: 1/gammadot).
     """
     return scene.flow.expected_time(scene)
+
+
+def status(root: Path) -> list[dict]:
+    """Where every run under ``root`` stands, from its own files (no LAMMPS): for long runs that span sessions.
+
+    Parameters
+    ----------
+    root : Path
+        The directory of run directories.
+
+    Returns
+    -------
+    list of dict
+        Per run directory, in name order: ``run``, ``tier``, ``stage``, ``t`` (simulated time reached) and
+        ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s), the last
+        recorded mean down-slope velocity ``u`` and large-grain centre of mass ``z_com`` of the flow stage, and
+        ``steady_at``.  A directory without a readable scene or state is listed with its ``stage`` as the reason.
+    """
+    rows = []
+    for d in sorted(p for p in Path(root).iterdir() if p.is_dir()):
+        try:
+            sc = Scene.from_spec(json.loads((d / "scene.json").read_text()))
+            st = json.loads((d / "state.json").read_text())
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            rows.append({"run": d.name, "stage": f"unreadable ({type(err).__name__})"})
+            continue
+        hist = st.get("history") or []
+        t = hist[-1][0] if hist else None
+        if st.get("stage") in ("sample", "done") and "stage_start" in st:  # sampling: one sample per sample_every
+            t = st["stage_start"] + st.get("samples", 0) * sc.outputs.sample_every
+        rows.append({"run": d.name, "tier": sc.tier, "stage": st.get("stage"),
+                     "t": t, "t_bound": expected_time(sc),
+                     "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": st.get("wall", 0.0),
+                     "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
+                     "steady_at": st.get("steady_at")})
+    return rows
 
 
 def state(scene: Scene, root: Path) -> dict | None:
