@@ -212,7 +212,8 @@ FIGURES: dict[str, list[Need]] = {
     "table1": [_fits(3), _fits(6)],
     # the "What DEM accuracy costs" page: the series of each tier, and the deep tier's contact-time pair
     "dem_accuracy": [_profiles(3, 25), _profiles(6, 25)]
-    + [Need.of("tcrun", R=6, phibar=0.5, t_c=t_c).only("deep") for t_c in catalogue.TC_PAIR_TC],
+    + [Need.of("tcrun", R=6, phibar=0.5, t_c=t_c).only("deep") for t_c in catalogue.TC_PAIR_TC]
+    + [Need.of("tcrun", R=6, phibar=0.5, t_c=catalogue.TC_PAIR_SEED_TWIN[0], seed=catalogue.TC_PAIR_SEED_TWIN[1]).only("deep")],
 }
 
 #: datasets assembled from a whole (R, theta) series of chute runs; the others come from one run
@@ -280,7 +281,7 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
             raise KeyError(f"no catalogue run {name} for {need.label()}")
         return [cat[name]]
     if need.dataset == "tcrun":
-        name = catalogue.tc_pair(s["t_c"]).name
+        name = catalogue.tc_pair(s["t_c"], int(s.get("seed", 1))).name
         if not need.applies(tier) or name not in cat:
             raise KeyError(f"no catalogue run {name} for {need.label()} at tier {tier!r} (the t_c pair is deep-tier)")
         return [cat[name]]

@@ -38,7 +38,10 @@ TIERS: dict[str, dict] = {
               "base": "mixed", "both_ics": True, "settle_damping": 0.2,
               "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
     # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
-    # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off until the convergence pair decides
+    # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off: the convergence pair (2026-12-16)
+    # found it NOT converged against 0.02 (bulk Phi 0.693 vs 0.678, phi^s rms 0.09, chi 6.4 at equal times in the
+    # transient; the seed twin, TC_PAIR_SEED_TWIN, is the null still to run), and 0.02 doubles the priority set
+    # to ~250 core-hours (book: What DEM accuracy costs)
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
              "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
@@ -193,7 +196,12 @@ TC_PAIR_SAMPLES = (10, 20.0)
 TC_BULK_PHI_TOL = 0.01
 
 
-def tc_pair(t_c: float) -> S.Scene:
+#: the null of the t_c test: the same t_c from another random start (seed), so the run-to-run spread of the
+#: transient is measured, not assumed to be the within-run sampling noise (added 2026-12-16; existing keys unchanged)
+TC_PAIR_SEED_TWIN = (0.04, 2)
+
+
+def tc_pair(t_c: float, seed: int = 1) -> S.Scene:
     """One member of the deep tier's t_c convergence series: R = 6, phibar = 0.5, 25 degrees, at contact time t_c.
 
     The deep tier's chute, run for a fixed window of :data:`TC_PAIR_WINDOW` (steady detection off) and sampled
@@ -203,15 +211,19 @@ def tc_pair(t_c: float) -> S.Scene:
     ----------
     t_c : float
         Binary collision time, (d^s/g)^(1/2).
+    seed : int
+        Random start (placement and diameters); 1 for the t_c series, another for its twin
+        (:data:`TC_PAIR_SEED_TWIN`).
 
     Returns
     -------
     Scene
-        The run ``tcpair_R6_phi0.5_tc<t_c>``.
+        The run ``tcpair_R6_phi0.5_tc<t_c>`` (``..._seed<seed>`` for a seed other than 1).
     """
-    base = chute(6, 0.5, 25, "deep")
+    base = chute(6, 0.5, 25, "deep", seed=seed)
     n, every = TC_PAIR_SAMPLES
-    return replace(base, name=f"tcpair_R6_phi0.5_tc{_fmt(t_c)}", contact=S.Contact(t_c=t_c),
+    return replace(base, name=f"tcpair_R6_phi0.5_tc{_fmt(t_c)}" + (f"_seed{seed}" if seed != 1 else ""),
+                   contact=S.Contact(t_c=t_c),
                    steady=S.Steady(window=100.0, t_min=TC_PAIR_WINDOW, t_max=TC_PAIR_WINDOW),
                    outputs=S.Outputs(n_samples=n, sample_every=every))
 
@@ -326,8 +338,7 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
             sc = long_shear(tier)
             out[sc.name] = sc
     if tier == "deep":
-        for t_c in TC_PAIR_TC:
-            sc = tc_pair(t_c)
+        for sc in [tc_pair(t_c) for t_c in TC_PAIR_TC] + [tc_pair(*TC_PAIR_SEED_TWIN)]:
             out[sc.name] = sc
     return out
 
