@@ -17,7 +17,8 @@ from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
 __all__ = ["TIERS", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
-           "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL", "tc_pair",
+           "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
+           "TC_PAIR_SEED_TWIN", "tc_pair",
            "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
            "claim_deviation"]
 
