@@ -48,6 +48,22 @@ def test_round_trip_and_registry(tmp_path):
     assert data.verify(tmp_path) == [("smoke/profiles_R3_theta25.nc", True)]
 
 
+
+def test_a_seed_twin_is_found_only_by_its_seed(tmp_path):
+    """A second seed's file must never stand in for the seed-1 run (it once did: the t_c null compared a run with
+    itself); a selection matching two files is refused, naming them and what tells them apart."""
+    a, b = profiles_ds(), profiles_ds()
+    b["phi_s"][:] = 0.25
+    sel = {"R": 3, "theta": 25, "tier": "smoke"}
+    data.save(b, "profiles", "smoke/p_a_seed2.nc", {**sel, "seed": 2}, tmp_path)  # registered (and sorted) first
+    data.save(a, "profiles", "smoke/p_seed1.nc", sel, tmp_path)
+    assert float(data.load("profiles", root=tmp_path, **sel)["phi_s"][0, 0]) == 0.5
+    assert float(data.load("profiles", root=tmp_path, seed=1, **sel)["phi_s"][0, 0]) == 0.5
+    assert float(data.load("profiles", root=tmp_path, seed=2, **sel)["phi_s"][0, 0]) == 0.25
+    data.save(a, "profiles", "smoke/p_theta_other.nc", {"R": 3, "theta": 27, "tier": "smoke"}, tmp_path)
+    with pytest.raises(ValueError, match=r"2 files in the archive match .*p_seed1.nc.*p_theta_other.nc.*\(theta\)"):
+        data.load("profiles", root=tmp_path, R=3, tier="smoke")
+
 @pytest.mark.parametrize(
     "mutate,msg",
     [

@@ -177,6 +177,10 @@ def _load(name: str, source: str, root: Path | None, selectors: dict) -> xr.Data
         if len(hits) > 1 and "tier" not in selectors:
             tiers = sorted({h["selectors"].get("tier") for h in hits})
             raise ValueError(f"{name} {selectors}: several tiers in the archive ({tiers}); pass tier=")
+        if len(hits) > 1:  # never read one of several silently (a seed twin once stood in for its own run)
+            raise ValueError(f"{name} {selectors}: {len(hits)} files in the archive match "
+                             f"({', '.join(h['file'] for h in hits)}); add the selectors that tell them apart "
+                             f"({', '.join(_differing(hits))})")
         if hits:
             expected = reg.hashes().get(hits[0]["file"])
             if expected is None:  # indexed but never hashed: it cannot be verified, so it is not read
@@ -198,6 +202,12 @@ def _load(name: str, source: str, root: Path | None, selectors: dict) -> xr.Data
         except (LookupError, TypeError, ConnectionError) as err:  # NotInRecordError is a LookupError
             errors.append(str(err))
     raise LookupError(f"{name} {selectors}: " + "; ".join(errors))
+
+
+def _differing(hits: list[dict]) -> list[str]:
+    """The selector keys whose values differ among index entries ``hits``."""
+    keys = sorted({k for h in hits for k in h["selectors"]})
+    return [k for k in keys if len({repr(h["selectors"].get(k)) for h in hits}) > 1]
 
 
 def verify(root: Path | None = None) -> list[tuple[str, bool]]:

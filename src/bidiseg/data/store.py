@@ -14,11 +14,17 @@ import xarray as xr
 from ..cbook import sha256
 from .schema import annotate, validate
 
-__all__ = ["HashMismatchError", "Registry", "write_dataset", "read_dataset", "FLAG_SELECTORS"]
+__all__ = ["HashMismatchError", "Registry", "write_dataset", "read_dataset", "FLAG_SELECTORS",
+           "DEFAULT_SELECTORS"]
 
 #: selectors that mark a different kind of run of the same (R, Phi or phibar): an entry carrying one is found only
 #: when it is asked for (the long Lees-Edwards box, a single intruder)
 FLAG_SELECTORS = ("long", "intruder")
+
+#: selectors with a default value: an entry that does not carry one has the default, and so has a query that
+#: does not give it (a run's placement seed is 1 unless named, as in its scene key), so a second seed's file is
+#: found only when its seed is asked for
+DEFAULT_SELECTORS = {"seed": 1}
 
 
 class HashMismatchError(ValueError):
@@ -165,12 +171,16 @@ class Registry:
 
     def find(self, name: str, selectors: dict) -> list[dict]:
         """The index entries of dataset ``name`` matching ``selectors`` (numbers compared to 1e-9; a flag such as
-        ``long`` or ``intruder`` must agree)."""
+        ``long`` or ``intruder`` must agree; a :data:`DEFAULT_SELECTORS` key absent on either side takes its
+        default)."""
 
         def match(e: dict) -> bool:
             flags_agree = all(bool(e["selectors"].get(f)) == bool(selectors.get(f)) for f in FLAG_SELECTORS)
-            return e["dataset"] == name and flags_agree and all(
-                _same(e["selectors"].get(k), v) for k, v in selectors.items() if v is not None
+            defaults_agree = all(_same(e["selectors"].get(k, d), d if selectors.get(k) is None else selectors[k])
+                                 for k, d in DEFAULT_SELECTORS.items())
+            return e["dataset"] == name and flags_agree and defaults_agree and all(
+                _same(e["selectors"].get(k), v) for k, v in selectors.items()
+                if v is not None and k not in DEFAULT_SELECTORS
             )
 
         return [e for e in self.entries() if match(e)]
