@@ -213,6 +213,22 @@ def test_the_tc_comparison_rejects_a_different_state(tmp_path):
     assert products.compare_runs(a, denser)["agree"] and not products.compare_runs(a, denser)["converged"]
 
 
+def test_a_comparison_is_judged_against_the_seed_null_per_quantity(tmp_path):
+    """against_null: the null judged against itself is within it; a displaced state exceeds it in phi^s; a change
+    of bulk Phi alone exceeds it in bulk Phi only."""
+    a = products.run_summary(_fake_run(tmp_path / "a", "small_on_top", seed=1))
+    b = products.run_summary(_fake_run(tmp_path / "b", "small_on_top", seed=2))
+    lifted = products.run_summary(_fake_run(tmp_path / "c", "small_on_top", large_lift=15.0, seed=2))
+    null = products.compare_runs(a, b)
+    assert products.against_null(null, null) == {"phi_s": "within", "phi_s_ratio": 1.0,
+                                                 "bulk_Phi": "within", "bulk_Phi_ratio": 1.0}
+    v = products.against_null(products.compare_runs(a, lifted), null)
+    assert v["phi_s"] == "exceeds" and v["phi_s_ratio"] > 2
+    denser = dict(b, bulk_Phi=b["bulk_Phi"] + 0.05)
+    v = products.against_null(products.compare_runs(a, denser), null)
+    assert v["bulk_Phi"] == "exceeds" and v["phi_s"] == "within"
+
+
 def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypatch):
     """steadiness.certificate_rows gives one row per phibar and start; report.deep_tier draws a stored deep series
     and says what is missing otherwise."""

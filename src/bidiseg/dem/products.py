@@ -1031,6 +1031,31 @@ def compare_runs(a: dict | xr.Dataset, b: dict | xr.Dataset) -> dict:
             "converged": bool(d_Phi < TC_BULK_PHI_TOL and ag.agree)}
 
 
+def against_null(cmp: dict, null: dict) -> dict:
+    """Judge a comparison of two runs (:func:`compare_runs`) against the null: the same comparison between two
+    random starts of one set-up, which measures how far two realisations differ (a transient differs by more than
+    its within-run sampling noise).  Each quantity is judged on its own.
+
+    Parameters
+    ----------
+    cmp : dict
+        The comparison under test (e.g. t_c against t_c / 2).
+    null : dict
+        The comparison of two seeds at one t_c.
+
+    Returns
+    -------
+    dict
+        ``phi_s`` and ``bulk_Phi``: ``"exceeds"`` when the change under test is larger than the null's (rms of
+        delta phi^s; |delta bulk Phi|), else ``"within"``; ``phi_s_ratio`` and ``bulk_Phi_ratio``: test / null.
+    """
+    out = {}
+    for name, key in (("phi_s", "rms_delta_phi_s"), ("bulk_Phi", "delta_bulk_Phi")):
+        ratio = cmp[key] / null[key] if null[key] > 0 else float("inf")
+        out[name], out[f"{name}_ratio"] = ("exceeds" if ratio > 1 else "within"), ratio
+    return out
+
+
 def _as_summary(x: dict | xr.Dataset) -> dict:
     """A run summary from a :func:`run_summary` dict or a ``tcrun`` dataset (flow quality in its attributes)."""
     if isinstance(x, dict):
