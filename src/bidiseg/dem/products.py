@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__, coarse, paper
+from .. import __version__, coarse, dumps, paper
 from .scene import Scene
 from .species import Species
 
@@ -29,7 +29,8 @@ DZ = 0.1
 
 
 def read_dump(path: Path) -> dict[str, np.ndarray]:
-    """A LAMMPS ``write_dump custom`` text file -> columns by name (plus the box bounds).
+    """A LAMMPS ``write_dump custom`` text file (one frame, read by :func:`bidiseg.dumps.read`) -> columns by name
+    (plus the box bounds).
 
     Parameters
     ----------
@@ -38,25 +39,21 @@ def read_dump(path: Path) -> dict[str, np.ndarray]:
     Returns
     -------
     dict
-        One array per column, ``_box`` (3 x 2 bounds as written), ``_step`` (the timestep, if present) and, for a
-        triclinic box, ``_tilt`` (xy, xz, yz).
+        One array per column (``id`` and ``type`` as integers), ``_box`` (3 x 2: the box's own lo, hi; for a
+        triclinic box not the bounding box LAMMPS writes), ``_tilt`` (xy, xz, yz; zeros for an orthogonal box) and
+        ``_step`` (the timestep).
+
+    Raises
+    ------
+    bidiseg.dumps.DumpError
+        If the file is not one readable frame.
     """
-    with open(path) as fh:
-        lines = fh.readlines()
-    i_box = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: BOX BOUNDS"))
-    rows = [[float(v) for v in lines[i_box + k].split()] for k in (1, 2, 3)]
-    bounds = np.array([r[:2] for r in rows])
-    i_step = next((i for i, ln in enumerate(lines) if ln.startswith("ITEM: TIMESTEP")), None)
-    i_atoms = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
-    cols = lines[i_atoms].split()[2:]
-    data = np.loadtxt(lines[i_atoms + 1 :], ndmin=2)
-    out = {c: data[:, k] for k, c in enumerate(cols)}
-    out["_box"] = bounds
-    if i_step is not None:
-        out["_step"] = int(lines[i_step + 1])
-    if len(rows[0]) == 3:  # triclinic: xlo_bound xhi_bound xy / ylo_bound yhi_bound xz / zlo zhi yz
-        out["_tilt"] = np.array([rows[0][2], rows[1][2], rows[2][2]])
-    return out
+    frames = dumps.read(path)
+    if len(frames) != 1:
+        raise dumps.DumpError(f"{Path(path).name}: expected one frame, found {len(frames)}")
+    fr = frames[0]
+    return dict(fr.columns) | {"_box": np.column_stack([fr.box.lo, fr.box.hi]), "_step": fr.timestep,
+                               "_tilt": fr.box.tilt.copy()}
 
 
 def run_info(run_dir: Path) -> tuple[Scene, dict, dict]:
@@ -682,16 +679,11 @@ def snapshots(run_dir: Path) -> xr.Dataset:
 
 
 def _box_from_dump(d: dict) -> dict:
-    """LAMMPS dump box (bounds with tilt for triclinic) -> the box dict of bidiseg.rdf."""
-    b = d["_box"]
-    xlo_b, xhi_b = b[0, 0], b[0, 1]
-    tilt = d.get("_tilt", np.zeros(3))
-    xy, xz, yz = tilt
-    xlo = xlo_b - min(0.0, xy, xz, xy + xz)
-    xhi = xhi_b - max(0.0, xy, xz, xy + xz)
-    ylo, yhi = b[1, 0] - min(0.0, yz), b[1, 1] - max(0.0, yz)
-    return {"Lx": xhi - xlo, "Ly": yhi - ylo, "Lz": b[2, 1] - b[2, 0], "xy": xy, "xz": xz, "yz": yz,
-            "xlo": xlo, "ylo": ylo, "zlo": b[2, 0]}
+    """A dump's box (:func:`read_dump`: its own bounds and tilts) -> the box dict of bidiseg.rdf."""
+    (xlo, xhi), (ylo, yhi), (zlo, zhi) = d["_box"]
+    xy, xz, yz = d["_tilt"]
+    return {"Lx": xhi - xlo, "Ly": yhi - ylo, "Lz": zhi - zlo, "xy": xy, "xz": xz, "yz": yz,
+            "xlo": xlo, "ylo": ylo, "zlo": zlo}
 
 
 def spacetime(run_dir: Path, c: float = paper.C_FINE) -> xr.Dataset:
