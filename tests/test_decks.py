@@ -86,3 +86,15 @@ def test_paper_lees_edwards_box_is_section_3_2():
     assert (sc.flow.Lx, sc.flow.Ly, sc.flow.Lz) == S32["L_dl"]
     assert sc.contact.t_c * sc.flow.gammadot == pytest.approx(S32["tc_gammadot"], rel=1e-12)
     assert sc.particles.poly_l == 0.0 and sc.particles.poly_s == S21["polydispersity"]  # large monodisperse
+
+
+def test_the_neighbour_skin_is_the_tiers_on_a_fresh_start_and_on_a_resume():
+    """Deep decks use their tier's skin (performance only), every other tier the default, after a restart too
+    (LAMMPS keeps the skin in the restart file, so the deck sets it again)."""
+    for tier, want in (("deep", deck.NEIGHBOR_SKIN["deep"]), ("mini", deck.DEFAULT_SKIN), ("paper", deck.DEFAULT_SKIN)):
+        sc = catalogue.catalogue(tier)["chute_R6_phi0.5_th25"]
+        for cmds in (deck.setup_commands(sc, "placement.data"), deck.setup_commands(sc, None, "restart.bin")):
+            skins = [float(c.split()[1]) for c in cmds if c.startswith("neighbor ")]
+            assert skins and set(skins) == {want}, (tier, skins)
+        assert f"neighbor {want:g} multi" in deck.deck_text(sc)
+    assert deck.NEIGHBOR_SKIN["deep"] != deck.DEFAULT_SKIN

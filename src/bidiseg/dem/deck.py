@@ -18,7 +18,34 @@ from .species import Species
 if TYPE_CHECKING:
     from .scene import Scene
 
-__all__ = ["pair_commands", "wall_commands", "setup_commands", "deck_text", "deck_hash"]
+__all__ = ["NEIGHBOR_SKIN", "DEFAULT_SKIN", "neighbor_skin", "pair_commands", "wall_commands", "setup_commands",
+           "deck_text", "deck_hash"]
+
+#: the neighbour skin (d^s) of the multi-style lists, everywhere but the tiers named in :data:`NEIGHBOR_SKIN`:
+#: 0.3 beat 0.1 and 0.6 on the mini flows (../shared/notes/lammps-facts.md)
+DEFAULT_SKIN = 0.3
+
+#: A tier's own neighbour skin.  Performance only (the lists hold every pair within cutoff + skin whatever it is):
+#: a deep flow's surface moves ~0.08 d^s per step at t_c = 0.04, so skin 0.3 rebuilds the lists every 2 steps
+#: and they take 47 % of the time.  benchmarks/dem_skin.py on the deep R = 6, phibar = 0.5 flow at t = 800
+#: (13,155 grains, mean u 68), per CPU second: skin 0.3 1.37 M atom-steps, 0.45 x1.18, 0.6 x1.25, 0.8 x1.23.
+NEIGHBOR_SKIN = {"deep": 0.6}
+
+
+def neighbor_skin(scene: Scene) -> float:
+    """The neighbour skin the scene's deck uses: its tier's (:data:`NEIGHBOR_SKIN`) or :data:`DEFAULT_SKIN`.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+
+    Returns
+    -------
+    float
+        Skin in d^s.
+    """
+    return NEIGHBOR_SKIN.get(scene.tier, DEFAULT_SKIN)
 
 
 def pair_commands(scene: Scene) -> list[str]:
@@ -77,11 +104,12 @@ def setup_commands(scene: Scene, data_file: str | None, restart_file: str | None
     cmds = ["units lj", "atom_style sphere", "atom_modify map array", "dimension 3"]
     # never split along z: for a chute, the tall, mostly empty direction
     cmds += [f"boundary {scene.flow.boundary}", "processors * * 1"]
-    # multi-style neighbour lists and comm (small and large as separate types): 2.9x faster at R = 6.
+    # multi-style neighbour lists and comm (small and large as separate types): 2.9x faster at R = 6; the tier's skin.
     # The comm mode is saved in restart files, so it is set again explicitly after reading one.
-    cmds += ["neighbor 0.3 multi", "comm_modify mode multi vel yes reduce/multi"]
+    neigh = [f"neighbor {neighbor_skin(scene):g} multi", "comm_modify mode multi vel yes reduce/multi"]
+    cmds += neigh
     if restart_file:
-        cmds += [f"read_restart {restart_file}", "neighbor 0.3 multi", "comm_modify mode multi vel yes reduce/multi"]
+        cmds += [f"read_restart {restart_file}", *neigh]
     else:
         cmds += [f"read_data {data_file}"]
     cmds += pair_commands(scene)

@@ -108,19 +108,20 @@ def state(scene: Scene, root: Path) -> dict | None:
 
 
 def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[str], launcher: str | None) -> None:
-    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads, the command line that
+    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads, neighbour skin, the command line that
     starts the worker and the launcher template it came from) to provenance.json."""
     import datetime
 
     from .. import __version__
-    from .deck import deck_hash
+    from .deck import deck_hash, neighbor_skin
     from .engine import lammps_version
 
     p = d / "provenance.json"
     prov = json.loads(p.read_text()) if p.exists() else {"launches": []}
     prov["launches"].append({
         "deck_hash": deck_hash(scene), "lammps_version": lammps_version(), "bidiseg_version": __version__,
-        "ranks": ranks, "threads": threads, "started": datetime.datetime.now(datetime.UTC).isoformat(),
+        "ranks": ranks, "threads": threads, "neighbor_skin": neighbor_skin(scene),
+        "started": datetime.datetime.now(datetime.UTC).isoformat(),
         "launch_line": shlex.join(cmd), "launcher": launcher,
     })
     tmp = p.with_suffix(".tmp")
