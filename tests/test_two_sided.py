@@ -267,3 +267,46 @@ def test_status_reports_each_run_from_its_files(tmp_path, capsys):
     assert cli.main(["status", "--runs", str(tmp_path)]) == 0
     assert "2 run(s)" in capsys.readouterr().out
     assert cli.main(["status", "--runs", str(tmp_path / "nope")]) == 2
+
+
+def test_the_steady_test_passes_a_plateau_and_rejects_a_drift():
+    """Steady.plateau (the worker's detector and `bidiseg status`): untested before t_min; a flat history with
+    noise passes; the same history with the velocity rising 10 % per window, or the large grains rising
+    0.2 d^l per window, does not."""
+    from bidiseg.dem.scene import Steady
+
+    s = Steady(window=100.0, rel_velocity=0.03, com=0.1, t_min=200.0, t_max=1000.0)
+    rng = np.random.default_rng(0)
+    t = np.arange(10.0, 410.0, 10.0)
+    flat = np.column_stack([t, 50 + rng.normal(0, 0.5, t.size), 30 + rng.normal(0, 0.1, t.size)])
+    assert s.plateau(flat[:15], 150.0, 0.0, 6) is None
+    ok = s.plateau(flat, 400.0, 0.0, 6)
+    assert ok["steady"] and ok["dv_rel"] < 0.03 and ok["dcom_dl"] < 0.1
+    faster = flat.copy()
+    faster[:, 1] *= 1 + 0.001 * t  # +10 % per window of 100
+    assert not s.plateau(faster, 400.0, 0.0, 6)["steady"]
+    rising = flat.copy()
+    rising[:, 2] += 0.2 * 6 * t / 100  # 0.2 d^l per window
+    res = s.plateau(rising, 400.0, 0.0, 6)
+    assert not res["steady"] and res["dcom_dl"] > 0.1
+
+
+def test_status_gives_the_steady_test_and_the_time_left(tmp_path, capsys):
+    """A run in its flow stage: `bidiseg status` reports the steady test now and how long the run can still take."""
+    from bidiseg import cli
+    from bidiseg.dem.run import status
+
+    d = _fake_run(tmp_path, "small_on_top", seed=1)
+    st = json.loads((d / "state.json").read_text())
+    sc = json.loads((d / "scene.json").read_text())
+    t0 = st["stage_start"] = 0.0
+    t_end = t0 + max(sc["steady"]["t_min"], 2 * sc["steady"]["window"]) + 40
+    st["history"] = [[t, 50.0, 30.0 + 0.01 * t] for t in np.arange(40.0, t_end + 1, 40.0)]
+    st.update(stage="flow", wall=3600.0, samples=0)
+    (d / "state.json").write_text(json.dumps(st))
+    row = status(tmp_path)[0]
+    assert row["steady_test"] is not None and row["rate"] == pytest.approx(st["history"][-1][0] / 3600)
+    assert row["t"] < row["t_earliest"] <= row["t_bound"]
+    assert cli.main(["status", "--runs", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "steady test: velocity 0.0 %" in out and "time units per wall hour: done in" in out

@@ -129,8 +129,17 @@ def _status(a: argparse.Namespace) -> int:
         t = "-" if r["t"] is None else f"{r['t']:.0f}"
         flow = "" if r["u"] is None else f", mean u {r['u']:.1f}, large-grain COM {r['z_com']:.1f}"
         steady = "" if r["steady_at"] is None else f", steady at {r['steady_at']:.0f}"
+        test = r["steady_test"]
+        if test is not None:
+            steady += (f"; steady test: velocity {100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), "
+                       f"large COM {test['dcom_dl']:.2f} d^l (<= {test['com']:g})")
+        eta = ""
+        if r["rate"] and r["t_earliest"] is not None:
+            eta = (f"; at {r['rate'] * 3600:.0f} time units per wall hour: done in "
+                   f"{max(r['t_earliest'] - r['t'], 0) / r['rate'] / 3600:.1f}-"
+                   f"{max(r['t_bound'] - r['t'], 0) / r['rate'] / 3600:.1f} h")
         print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
-              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}")
+              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{eta}")
     print(f"{len(rows)} run(s) under {runs}")
     return 0
 

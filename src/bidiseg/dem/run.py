@@ -65,8 +65,11 @@ def status(root: Path) -> list[dict]:
     list of dict
         Per run directory, in name order: ``run``, ``tier``, ``stage``, ``t`` (simulated time reached) and
         ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s), the last
-        recorded mean down-slope velocity ``u`` and large-grain centre of mass ``z_com`` of the flow stage, and
-        ``steady_at``.  A directory without a readable scene or state is listed with its ``stage`` as the reason.
+        recorded mean down-slope velocity ``u`` and large-grain centre of mass ``z_com`` of the flow stage,
+        ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
+        or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
+        end: steady at the next test, then its samples).  A directory without a readable scene or state is
+        listed with its ``stage`` as the reason.
     """
     rows = []
     for d in sorted(p for p in Path(root).iterdir() if p.is_dir()):
@@ -80,12 +83,30 @@ def status(root: Path) -> list[dict]:
         t = hist[-1][0] if hist else None
         if st.get("stage") in ("sample", "done") and "stage_start" in st:  # sampling: one sample per sample_every
             t = st["stage_start"] + st.get("samples", 0) * sc.outputs.sample_every
+        wall = st.get("wall", 0.0)
+        test = None
+        if st.get("stage") == "flow" and hist:
+            test = sc.steady.plateau(hist, t, st.get("stage_start", 0.0), sc.particles.R)
         rows.append({"run": d.name, "tier": sc.tier, "stage": st.get("stage"),
                      "t": t, "t_bound": expected_time(sc),
-                     "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": st.get("wall", 0.0),
+                     "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": wall,
                      "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
-                     "steady_at": st.get("steady_at")})
+                     "steady_at": st.get("steady_at"), "steady_test": test,
+                     "rate": t / wall if t and wall > 0 else None,
+                     "t_earliest": _earliest_end(sc, st, t)})
     return rows
+
+
+def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
+    """The earliest simulated time the run can end: its samples after the first possible steady test (flow) or
+    after the samples left (sampling); None when done or not started."""
+    o, s = scene.outputs, scene.steady
+    if t is None or st.get("stage") == "done":
+        return None
+    if st.get("stage") == "sample":
+        return st["stage_start"] + o.n_samples * o.sample_every
+    t0 = st.get("stage_start", 0.0)
+    return max(t, t0 + max(s.t_min, 2 * s.window)) + o.n_samples * o.sample_every
 
 
 def state(scene: Scene, root: Path) -> dict | None:

@@ -15,6 +15,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from math import log, pi
 
+import numpy as np
+
 from .flow import Flow
 from .flows.inclined_plane import BASES, INITIAL_CONDITIONS, InclinedPlane
 from .flows.simple_shear import SimpleShear
@@ -158,6 +160,42 @@ class Steady:
     com: float = 0.1  # in d^l
     t_min: float = 200.0
     t_max: float = 3000.0
+
+    def plateau(self, history, t: float, t0: float, R: float) -> dict | None:
+        """The steady test now: the means of the flow's history over the last two windows.
+
+        Parameters
+        ----------
+        history : array_like, shape (n, 3)
+            Rows [t, mean down-slope velocity, large-grain centre of mass height] of the flow stage.
+        t : float
+            The time now.
+        t0 : float
+            Start of the flow stage; the test is not made before ``t0 + max(t_min, 2 window)``.
+        R : float
+            Size ratio (the centre-of-mass tolerance is in d^l).
+
+        Returns
+        -------
+        dict or None
+            None before the test can be made; else ``dv_rel`` (|change of the mean velocity| / its last mean),
+            ``dcom_dl`` (|change of the centre of mass| in d^l), the tolerances ``rel_velocity`` and ``com``, and
+            ``steady``: both within them.
+        """
+        if t - t0 < max(self.t_min, 2 * self.window):
+            return None
+        h = np.asarray(history, dtype=float).reshape(-1, 3)
+        w1 = (h[:, 0] > t - self.window) & (h[:, 0] <= t)
+        w0 = (h[:, 0] > t - 2 * self.window) & (h[:, 0] <= t - self.window)
+        if not (w1.any() and w0.any()):
+            return {"dv_rel": float("nan"), "dcom_dl": float("nan"), "rel_velocity": self.rel_velocity, "com": self.com,
+                    "steady": False}
+        v1, v0 = h[w1, 1].mean(), h[w0, 1].mean()
+        c1, c0 = h[w1, 2].mean(), h[w0, 2].mean()
+        dv = abs(v1 - v0) / abs(v1) if v1 != 0 else float("inf")
+        dc = abs(c1 - c0) / R
+        return {"dv_rel": float(dv), "dcom_dl": float(dc), "rel_velocity": self.rel_velocity, "com": self.com,
+                "steady": bool(dv <= self.rel_velocity and dc <= self.com)}
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from . import deck, place
 from .checkpoint import file_sha256, verify_restart
 from .engine import preload_mpi
@@ -190,7 +188,7 @@ class Worker:
 
     def steady_reached(self, t: float) -> bool:
         """Plateau of ``state["history"]`` ([t, vx, com] rows): the means over the last two windows differ by
-        < rel_velocity (velocity) and < com d^l (the large grains' centre of mass).
+        <= rel_velocity (velocity) and <= com d^l (the large grains' centre of mass); :meth:`Steady.plateau`.
 
         Parameters
         ----------
@@ -203,16 +201,8 @@ class Worker:
             True when both the velocity and the centre of mass have reached a plateau
             (:class:`bidiseg.dem.scene.Steady`).
         """
-        s = self.scene.steady
-        h = np.array(self.state["history"])
-        t0 = self.state["stage_start"]
-        if t - t0 < max(s.t_min, 2 * s.window):
-            return False
-        w1 = (h[:, 0] > t - s.window) & (h[:, 0] <= t)
-        w0 = (h[:, 0] > t - 2 * s.window) & (h[:, 0] <= t - s.window)
-        v1, v0 = h[w1, 1].mean(), h[w0, 1].mean()
-        c1, c0 = h[w1, 2].mean(), h[w0, 2].mean()
-        return abs(v1 - v0) <= s.rel_velocity * abs(v1) and abs(c1 - c0) <= s.com * self.scene.particles.R
+        test = self.scene.steady.plateau(self.state["history"], t, self.state["stage_start"], self.scene.particles.R)
+        return bool(test and test["steady"])
 
     def run(self) -> None:
         """Start or resume, let the flow run its stages to ``done``, record the ranks and threads."""
