@@ -14,6 +14,9 @@ __all__ = ["SCHEMAS", "SchemaError", "validate", "annotate", "SOURCES", "PROVENA
 LENGTH, TIME, VELOCITY, ONE = "d^s", "(d^s/g)^(1/2)", "(g d^s)^(1/2)", "1"
 
 #: name -> {"vars": {var: (dims, units, long_name)}, "coords": {coord: (units, long_name)}, "attrs": [...]}
+#: (its value is long: read it in the source, or print it)
+#:
+#: :meta hide-value:
 SCHEMAS: dict[str, dict] = {
     "profiles": {
         "vars": {

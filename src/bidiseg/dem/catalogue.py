@@ -23,6 +23,9 @@ __all__ = ["TIERS", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_
            "claim_deviation"]
 
 #: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
+#: (its value is long: read it in the source, or print it)
+#:
+#: :meta hide-value:
 TIERS: dict[str, dict] = {
     "smoke": {"box": ((4, 2), (3, 2)), "mass": 20.0, "t_c": 0.04, "settle": 20.0, "u0": 10.0,
               "steady": S.Steady(window=20.0, t_min=40.0, t_max=60.0), "samples": (3, 10.0)},
@@ -347,6 +350,9 @@ def catalogue(tier: str) -> dict[str, S.Scene]:
 #: Runs whose regenerated result contradicts the paper at a given tier, with the measured reason.  Book pages
 #: assert that the runs violating a claim are exactly these (a new violation, or one that a longer run cures,
 #: fails the build), show them, and leave them out of quantitative comparisons.
+#: (its value is long: read it in the source, or print it)
+#:
+#: :meta hide-value:
 KNOWN_DEVIATIONS: dict[str, dict[paper.RunId, str]] = {
     "mini": {
         paper.RunId(3, 25, 0.7): (

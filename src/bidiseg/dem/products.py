@@ -21,7 +21,7 @@ from .species import Species
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
            "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
-           "merge_series", "run_summary", "compare_runs", "HISTORY_VARS", "flow_history", "tc_run",
+           "merge_series", "run_summary", "compare_runs", "against_null", "HISTORY_VARS", "flow_history", "tc_run",
            "INITIAL_CONDITIONS", "PER_START_VARS", "PER_SAMPLE_VARS", "runs_in", "two_sided_series"]
 
 #: profile grid spacing, d^s
