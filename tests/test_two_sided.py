@@ -310,3 +310,34 @@ def test_status_gives_the_steady_test_and_the_time_left(tmp_path, capsys):
     assert cli.main(["status", "--runs", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "steady test: velocity 0.0 %" in out and "time units per wall hour: done in" in out
+
+
+def test_status_of_the_committed_checkpoints_and_its_markdown_table(tmp_path, capsys, monkeypatch):
+    """`bidiseg status --inflight` reads scene and state out of each checkpoint (verified against the manifest)
+    and `--markdown` gives the table of unfinished runs that data/README keeps; a tampered checkpoint is refused."""
+    from bidiseg import cli
+    from bidiseg.dem import checkpoint
+    from bidiseg.dem.run import inflight_status, status
+
+    runs, dest = tmp_path / "runs", tmp_path / "inflight"
+    d = _fake_run(runs, "small_on_top", seed=1)
+    st = json.loads((d / "state.json").read_text())
+    st.update(stage="flow", wall=1800.0, samples=0, stage_start=0.0,
+              history=[[t, 50.0, 30.0] for t in np.arange(40.0, 1001.0, 40.0)])
+    (d / "state.json").write_text(json.dumps(st))
+    (d / "restart.bin").write_bytes(b"restart")
+    st["restart_sha256"] = __import__("hashlib").sha256(b"restart").hexdigest()
+    (d / "state.json").write_text(json.dumps(st))
+    checkpoint.save(runs, dest)
+    rows = inflight_status(dest)
+    live = {k: v for k, v in status(runs)[0].items()}
+    assert [r["run"] for r in rows] == [d.name] and rows[0]["saved"]
+    assert {k: rows[0][k] for k in live} == live
+    monkeypatch.setenv("BIDISEG_INFLIGHT", str(dest))
+    assert cli.main(["status", "--inflight", "--markdown"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n| `") == 1 and "| flow | 1000 (<=" in out and "0.0 % (<= 3)" in out
+    arc = dest / f"{d.name}.tar.xz"
+    arc.write_bytes(arc.read_bytes() + b"x")
+    with pytest.raises(checkpoint.CheckpointError, match="SHA-256"):
+        inflight_status(dest)

@@ -113,14 +113,21 @@ def _emit_jobs(a: argparse.Namespace) -> int:
 
 
 def _status(a: argparse.Namespace) -> int:
-    from .dem.run import status
+    from .dem.run import inflight_status, status
 
-    runs = Path(a.runs)
-    if not runs.is_dir():
-        raise UserError(f"--runs {runs}: no such directory")
-    rows = status(runs)
+    if a.inflight:
+        rows = inflight_status()
+        where = "the checkpoints in data/inflight"
+    else:
+        runs = Path(a.runs)
+        if not runs.is_dir():
+            raise UserError(f"--runs {runs}: no such directory")
+        rows, where = status(runs), str(runs)
     if a.json:
         print(json.dumps(rows, indent=1))
+        return 0
+    if a.markdown:
+        print(_status_markdown(rows))
         return 0
     for r in rows:
         if "tier" not in r:
@@ -133,15 +140,38 @@ def _status(a: argparse.Namespace) -> int:
         if test is not None:
             steady += (f"; steady test: velocity {100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), "
                        f"large COM {test['dcom_dl']:.2f} d^l (<= {test['com']:g})")
-        eta = ""
-        if r["rate"] and r["t_earliest"] is not None:
-            eta = (f"; at {r['rate'] * 3600:.0f} time units per wall hour: done in "
-                   f"{max(r['t_earliest'] - r['t'], 0) / r['rate'] / 3600:.1f}-"
-                   f"{max(r['t_bound'] - r['t'], 0) / r['rate'] / 3600:.1f} h")
         print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
-              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{eta}")
-    print(f"{len(rows)} run(s) under {runs}")
+              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{_time_left(r)}")
+    print(f"{len(rows)} run(s) under {where}")
     return 0
+
+
+def _time_left(r: dict) -> str:
+    """'; at N time units per wall hour: done in a-b h' for a run with a rate, else ''."""
+    if not r.get("rate") or r.get("t_earliest") is None:
+        return ""
+    lo = max(r["t_earliest"] - r["t"], 0) / r["rate"] / 3600
+    hi = max(r["t_bound"] - r["t"], 0) / r["rate"] / 3600
+    return f"; at {r['rate'] * 3600:.0f} time units per wall hour: done in {lo:.1f}-{hi:.1f} h"
+
+
+def _status_markdown(rows: list[dict]) -> str:
+    """The unfinished runs of :func:`bidiseg.dem.run.status` rows as a Markdown table (for data/README)."""
+    out = ["| run | tier | stage | simulated t (of its bound) | samples | wall (s) | atom-steps (G) | "
+           "last mean u, large-grain COM | steady test (velocity, COM) |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if r.get("stage") == "done" or "tier" not in r:
+            continue
+        t = "-" if r["t"] is None else f"{r['t']:.0f}"
+        flow = "-" if r["u"] is None else f"{r['u']:.1f}, {r['z_com']:.1f} d^s"
+        test = r["steady_test"]
+        ts = "-" if test is None else f"{100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), " \
+                                      f"{test['dcom_dl']:.2f} d^l (<= {test['com']:g})"
+        work = "-" if not (r["t"] and r.get("n_atoms") and r.get("dt")) else f"{r['n_atoms'] * r['t'] / r['dt'] / 1e9:.1f}"
+        out.append(f"| `{r['run'].rsplit('-', 2)[0]}` | {r['tier']} | {r['stage']} | {t} (<= {r['t_bound']:.0f}) | "
+                   f"{r['samples']} of {r['n_samples']} | {r['wall']:,.0f} | {work} | {flow} | {ts} |")
+    return "\n".join(out)
 
 
 def _archive(a: argparse.Namespace) -> int:
@@ -454,7 +484,10 @@ def main(argv: list[str] | None = None) -> int:
     ck.set_defaults(func=_checkpoint)
     stp = sub.add_parser("status", help="where each run under --runs stands (stage, time, samples, wall, flow)")
     stp.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
+    stp.add_argument("--inflight", action="store_true",
+                     help="the checkpoints committed in data/inflight instead of the runs under --runs")
     stp.add_argument("--json", action="store_true", help="a JSON list, one object per run")
+    stp.add_argument("--markdown", action="store_true", help="a Markdown table of the unfinished runs")
     stp.set_defaults(func=_status)
     ar = sub.add_parser("archive", help="store every finished profile series into data/ (with provenance)")
     ar.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")

@@ -14,7 +14,7 @@ from tqdm import tqdm
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import Scene
 
-__all__ = ["run_dir", "expected_time", "state", "status", "regenerate"]
+__all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
@@ -64,8 +64,9 @@ def status(root: Path) -> list[dict]:
     -------
     list of dict
         Per run directory, in name order: ``run``, ``tier``, ``stage``, ``t`` (simulated time reached) and
-        ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s), the last
-        recorded mean down-slope velocity ``u`` and large-grain centre of mass ``z_com`` of the flow stage,
+        ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s),
+        ``n_atoms``, ``dt``, the last recorded mean down-slope velocity ``u`` and large-grain centre of mass
+        ``z_com`` of the flow stage,
         ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
         or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
         end: steady at the next test, then its samples).  A directory without a readable scene or state is
@@ -79,22 +80,75 @@ def status(root: Path) -> list[dict]:
         except (OSError, ValueError, KeyError, TypeError) as err:
             rows.append({"run": d.name, "stage": f"unreadable ({type(err).__name__})"})
             continue
-        hist = st.get("history") or []
-        t = hist[-1][0] if hist else None
-        if st.get("stage") in ("sample", "done") and "stage_start" in st:  # sampling: one sample per sample_every
-            t = st["stage_start"] + st.get("samples", 0) * sc.outputs.sample_every
-        wall = st.get("wall", 0.0)
-        test = None
-        if st.get("stage") == "flow" and hist:
-            test = sc.steady.plateau(hist, t, st.get("stage_start", 0.0), sc.particles.R)
-        rows.append({"run": d.name, "tier": sc.tier, "stage": st.get("stage"),
-                     "t": t, "t_bound": expected_time(sc),
-                     "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": wall,
-                     "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
-                     "steady_at": st.get("steady_at"), "steady_test": test,
-                     "rate": t / wall if t and wall > 0 else None,
-                     "t_earliest": _earliest_end(sc, st, t)})
+        rows.append(run_status(d.name, sc, st))
     return rows
+
+
+def inflight_status(src: Path | None = None) -> list[dict]:
+    """:func:`status` of the checkpoints committed in ``data/inflight`` (their scene and state, read from each
+    archive without unpacking it), verified against the manifest: where the runs in flight stood when saved.
+
+    Parameters
+    ----------
+    src : Path, optional
+        The checkpoint directory (default :func:`bidiseg.dem.checkpoint.inflight_root`).
+
+    Returns
+    -------
+    list of dict
+        As :func:`status`, plus ``saved`` (when the checkpoint was written), in manifest order.
+    """
+    import hashlib
+    import io
+    import tarfile
+
+    from .checkpoint import CheckpointError, inflight_root
+
+    src = Path(src or inflight_root())
+    man_path = src / "MANIFEST.json"
+    man = json.loads(man_path.read_text()) if man_path.exists() else {}
+    rows = []
+    for name, entry in sorted(man.items()):
+        data = (src / f"{name}.tar.xz").read_bytes()
+        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+            raise CheckpointError(f"{src / name}.tar.xz does not match its SHA-256 in {man_path}")
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
+            sc = Scene.from_spec(json.load(tar.extractfile("scene.json")))
+            st = json.load(tar.extractfile("state.json"))
+        rows.append(run_status(name, sc, st) | {"saved": entry.get("saved")})
+    return rows
+
+
+def run_status(name: str, sc: Scene, st: dict) -> dict:
+    """One row of :func:`status` from a run's scene and state.
+
+    Parameters
+    ----------
+    name : str
+        The run directory's name.
+    sc : Scene
+    st : dict
+        Its ``state.json``.
+
+    Returns
+    -------
+    dict
+        The keys listed in :func:`status`.
+    """
+    hist = st.get("history") or []
+    t = hist[-1][0] if hist else None
+    if st.get("stage") in ("sample", "done") and "stage_start" in st:  # sampling: one sample per sample_every
+        t = st["stage_start"] + st.get("samples", 0) * sc.outputs.sample_every
+    wall = st.get("wall", 0.0)
+    test = None
+    if st.get("stage") == "flow" and hist:
+        test = sc.steady.plateau(hist, t, st.get("stage_start", 0.0), sc.particles.R)
+    return {"run": name, "tier": sc.tier, "stage": st.get("stage"), "t": t, "t_bound": expected_time(sc),
+            "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": wall,
+            "n_atoms": st.get("n_atoms"), "dt": sc.contact.dt,
+            "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
+            "steady_at": st.get("steady_at"), "steady_test": test,
+            "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t)}
 
 
 def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
