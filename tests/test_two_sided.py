@@ -341,3 +341,13 @@ def test_status_of_the_committed_checkpoints_and_its_markdown_table(tmp_path, ca
     arc.write_bytes(arc.read_bytes() + b"x")
     with pytest.raises(checkpoint.CheckpointError, match="SHA-256"):
         inflight_status(dest)
+
+
+def test_a_resumed_run_names_every_deck_it_ran():
+    """products.last_launch: one deck -> its hash; a run resumed with a changed deck (the deep tier's new
+    neighbour skin) -> both, in launch order, each once."""
+    one = {"launches": [{"deck_hash": "a", "ranks": 1}]}
+    two = {"launches": [{"deck_hash": "a", "ranks": 1}, {"deck_hash": "a", "ranks": 1}, {"deck_hash": "b", "ranks": 2}]}
+    assert products.last_launch(one)["deck_hash"] == "a"
+    assert products.last_launch(two) == {"deck_hash": "a+b", "ranks": 2}
+    assert two["launches"][-1]["deck_hash"] == "b"  # the provenance itself is untouched

@@ -21,7 +21,8 @@ from .species import Species
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
            "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
-           "merge_series", "run_summary", "compare_runs", "against_null", "HISTORY_VARS", "flow_history", "tc_run",
+           "merge_series", "run_summary", "compare_runs", "against_null", "last_launch",
+           "HISTORY_VARS", "flow_history", "tc_run",
            "INITIAL_CONDITIONS", "PER_START_VARS", "PER_SAMPLE_VARS", "runs_in", "two_sided_series"]
 
 #: profile grid spacing, d^s
@@ -296,7 +297,7 @@ def tc_run(run_dir: Path) -> xr.Dataset:
         ds.attrs[k] = float(ds[k])
     ds = ds.drop_vars(["h", "bulk_Phi", "slip", "n_large"])
     ds.attrs["steady_detected_at"] = json.dumps(ds.attrs.pop("steady_at"))  # null: a fixed window, no detector
-    return ds.assign_attrs(_provenance(scene, prov["launches"][-1]) | {
+    return ds.assign_attrs(_provenance(scene, last_launch(prov)) | {
         "R": scene.particles.R, "theta": scene.flow.theta, "phibar": scene.particles.phibar,
         "title": f"contact-time test run {scene.name} (t_c = {scene.contact.t_c:g} (d^s/g)^(1/2))"})
 
@@ -510,7 +511,7 @@ def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c:
         return np.array([float(profs[j][var]) for j in order])
 
     phibar = np.array([scenes[j].particles.phibar for j in order])
-    launch = [infos[j][2]["launches"][-1] for j in order]
+    launch = [last_launch(infos[j][2]) for j in order]
     ds = xr.Dataset(
         {"phi_s": (("phibar", "z"), stack("phi_s")), "Phi": (("phibar", "z"), stack("Phi")),
          "u": (("phibar", "z"), stack("u")), "h": ("phibar", per_run("h")),
@@ -672,7 +673,7 @@ def snapshots(run_dir: Path) -> xr.Dataset:
          "z": (("frame", "particle"), stack("z", z_base)), "d": (("frame", "particle"), stack("diameter")),
          "species": (("frame", "particle"), np.array([_large(d) for d in dumps], dtype=np.int8))},
         coords={"t": ("frame", t)},
-        attrs=_provenance(scene, prov["launches"][-1]) | {
+        attrs=_provenance(scene, last_launch(prov)) | {
             "R": R, "Lx": Lx, "Ly": Ly, "phibar": scene.particles.phibar, "z_origin": z_base,
             "title": f"particle snapshots of {scene.name}"} | scene.flow.product_attrs(),
     )
@@ -722,7 +723,7 @@ def spacetime(run_dir: Path, c: float = paper.C_FINE) -> xr.Dataset:
         phi.append(p.phi_s)
         u.append(coarse.velocity_1d(zi, dd["diameter"], dd["vx"], box["Lx"], box["Ly"], z, c) if "vx" in dd
                  else np.full_like(z, np.nan))
-    launch = prov["launches"][-1]
+    launch = last_launch(prov)
     return xr.Dataset(
         {"phi_s": (("t", "z"), np.array(phi)), "u": (("t", "z"), np.array(u))},
         coords={"t": t, "z": z},
@@ -797,7 +798,7 @@ def field2d(run_dir: Path, c: float = paper.C_FINE, strain_window: float = 25.0)
     np.divide(Ps, tot, out=phi, where=tot > 0)
     return xr.Dataset(
         {"phi_s": (("y", "z"), phi)}, coords={"y": y, "z": z},
-        attrs=_provenance(scene, prov["launches"][-1]) | {"R": scene.particles.R, "c": c, "n_snapshots": len(keep),
+        attrs=_provenance(scene, last_launch(prov)) | {"R": scene.particles.R, "c": c, "n_snapshots": len(keep),
                                                          "strain_window": strain_window},
     )
 
@@ -844,12 +845,32 @@ def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, flo
         res = rdf_mod.compute(frames, boxes, r_max=min(r_max, 3 * R), dr=dr)
         g.append(res.g)
         labels.append(f"strain {lo:g}-{hi:g}")
-    launch = prov["launches"][-1]
+    launch = last_launch(prov)
     return xr.Dataset(
         {"g": (("state", "r"), np.array(g))},
         coords={"r": res.r, "state": labels},
         attrs=_provenance(scene, launch) | {"R": R, "dr": dr, "n_snapshots": len(files), "window": json.dumps(windows)},
     )
+
+
+def last_launch(prov: dict) -> dict:
+    """The last launch of a run's ``provenance.json``, its ``deck_hash`` naming every deck the run was launched
+    with (``"a+b"`` in launch order when a resumed run ran a changed deck, e.g. a new neighbour skin).
+
+    Parameters
+    ----------
+    prov : dict
+        The run's provenance (``{"launches": [...]}``).
+
+    Returns
+    -------
+    dict
+        A copy of the last launch.
+    """
+    launch = dict(prov["launches"][-1])
+    hashes = list(dict.fromkeys(lc["deck_hash"] for lc in prov["launches"]))
+    launch["deck_hash"] = "+".join(hashes)
+    return launch
 
 
 def _provenance(scene: Scene, launch: dict) -> dict:
