@@ -227,6 +227,11 @@ def test_a_comparison_is_judged_against_the_seed_null_per_quantity(tmp_path):
     denser = dict(b, bulk_Phi=b["bulk_Phi"] + 0.05)
     v = products.against_null(products.compare_runs(a, denser), null)
     assert v["bulk_Phi"] == "exceeds" and v["phi_s"] == "within"
+    key = {"rms_delta_phi_s": 1.0, "delta_bulk_Phi": 1.0}
+    assert products.against_null({**key, "rms_delta_phi_s": 1.5}, key)["phi_s"] == "comparable"  # one seed pair
+    zero = {"rms_delta_phi_s": 0.0, "delta_bulk_Phi": 0.0}
+    assert products.against_null(zero, zero)["phi_s"] == "within"
+    assert products.against_null(key, zero)["bulk_Phi"] == "exceeds"
 
 
 def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypatch):
@@ -351,3 +356,13 @@ def test_a_resumed_run_names_every_deck_it_ran():
     assert products.last_launch(one)["deck_hash"] == "a"
     assert products.last_launch(two) == {"deck_hash": "a+b", "ranks": 2}
     assert two["launches"][-1]["deck_hash"] == "b"  # the provenance itself is untouched
+
+
+def test_the_time_left_is_bounded_by_the_known_end_while_sampling():
+    """run_time_left: in the flow stage from the earliest end to t_max; once sampling, the end is known."""
+    from bidiseg.dem.run import run_time_left
+
+    row = {"rate": 100 / 3600, "t": 1000.0, "t_earliest": 1500.0, "t_bound": 7000.0, "stage": "flow"}
+    assert run_time_left(row) == (5.0, 60.0)
+    assert run_time_left(row | {"stage": "sample"}) == (5.0, 5.0)
+    assert run_time_left(row | {"rate": None}) is None and run_time_left(row | {"t_earliest": None}) is None

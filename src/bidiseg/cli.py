@@ -148,11 +148,12 @@ def _status(a: argparse.Namespace) -> int:
 
 def _time_left(r: dict) -> str:
     """'; at N time units per wall hour: done in a-b h' for a run with a rate, else ''."""
-    if not r.get("rate") or r.get("t_earliest") is None:
+    from .dem.run import run_time_left
+
+    left = run_time_left(r)
+    if left is None:
         return ""
-    lo = max(r["t_earliest"] - r["t"], 0) / r["rate"] / 3600
-    hi = max(r["t_bound"] - r["t"], 0) / r["rate"] / 3600
-    return f"; at {r['rate'] * 3600:.0f} time units per wall hour: done in {lo:.1f}-{hi:.1f} h"
+    return f"; at {r['rate'] * 3600:.0f} time units per wall hour: done in {left[0]:.1f}-{left[1]:.1f} h"
 
 
 def _status_markdown(rows: list[dict]) -> str:

@@ -21,7 +21,7 @@ from .species import Species
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
            "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
-           "merge_series", "run_summary", "compare_runs", "against_null", "last_launch",
+           "merge_series", "run_summary", "compare_runs", "NULL_MARGIN", "against_null", "last_launch",
            "HISTORY_VARS", "flow_history", "tc_run",
            "INITIAL_CONDITIONS", "PER_START_VARS", "PER_SAMPLE_VARS", "runs_in", "two_sided_series"]
 
@@ -1044,6 +1044,11 @@ def compare_runs(a: dict | xr.Dataset, b: dict | xr.Dataset) -> dict:
             "converged": bool(d_Phi < TC_BULK_PHI_TOL and ag.agree)}
 
 
+#: how many times the spread between two random starts a change must be to be called decisive: one pair of seeds
+#: estimates that spread only once, so a change of 1-2 times it is "comparable", not decisive
+NULL_MARGIN = 2.0
+
+
 def against_null(cmp: dict, null: dict) -> dict:
     """Judge a comparison of two runs (:func:`compare_runs`) against the null: the same comparison between two
     random starts of one set-up, which measures how far two realisations differ (a transient differs by more than
@@ -1059,13 +1064,16 @@ def against_null(cmp: dict, null: dict) -> dict:
     Returns
     -------
     dict
-        ``phi_s`` and ``bulk_Phi``: ``"exceeds"`` when the change under test is larger than the null's (rms of
-        delta phi^s; |delta bulk Phi|), else ``"within"``; ``phi_s_ratio`` and ``bulk_Phi_ratio``: test / null.
+        ``phi_s`` and ``bulk_Phi`` (rms of delta phi^s; |delta bulk Phi|): ``"exceeds"`` when the change under
+        test is at least :data:`NULL_MARGIN` times the null's, ``"comparable"`` between 1 and that, ``"within"``
+        up to 1; ``phi_s_ratio`` and ``bulk_Phi_ratio``: test / null (1 when both are 0).
     """
     out = {}
     for name, key in (("phi_s", "rms_delta_phi_s"), ("bulk_Phi", "delta_bulk_Phi")):
-        ratio = cmp[key] / null[key] if null[key] > 0 else float("inf")
-        out[name], out[f"{name}_ratio"] = ("exceeds" if ratio > 1 else "within"), ratio
+        test, spread = cmp[key], null[key]
+        ratio = test / spread if spread > 0 else (float("inf") if test > 0 else 1.0)
+        out[name] = "exceeds" if ratio >= NULL_MARGIN else "comparable" if ratio > 1 else "within"
+        out[f"{name}_ratio"] = ratio
     return out
 
 

@@ -14,7 +14,8 @@ from tqdm import tqdm
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import Scene
 
-__all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "regenerate"]
+__all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "run_time_left",
+           "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
@@ -96,7 +97,7 @@ def inflight_status(src: Path | None = None) -> list[dict]:
     Returns
     -------
     list of dict
-        As :func:`status`, plus ``saved`` (when the checkpoint was written), in manifest order.
+        As :func:`status`, plus ``saved`` (when the checkpoint was written), in name order.
     """
     import hashlib
     import io
@@ -109,7 +110,10 @@ def inflight_status(src: Path | None = None) -> list[dict]:
     man = json.loads(man_path.read_text()) if man_path.exists() else {}
     rows = []
     for name, entry in sorted(man.items()):
-        data = (src / f"{name}.tar.xz").read_bytes()
+        arc = src / f"{name}.tar.xz"
+        if not arc.exists():
+            raise CheckpointError(f"{arc} is in {man_path} but missing")
+        data = arc.read_bytes()
         if hashlib.sha256(data).hexdigest() != entry["sha256"]:
             raise CheckpointError(f"{src / name}.tar.xz does not match its SHA-256 in {man_path}")
         with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
@@ -149,6 +153,26 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
             "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
             "steady_at": st.get("steady_at"), "steady_test": test,
             "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t)}
+
+
+def run_time_left(row: dict) -> tuple[float, float] | None:
+    """Wall hours a run can still take, at its rate so far (:func:`status` row): from ending at ``t_earliest``
+    to running to its bound (in the sampling stage the end is known: both are ``t_earliest``).
+
+    Parameters
+    ----------
+    row : dict
+        A :func:`status` row.
+
+    Returns
+    -------
+    tuple of float or None
+        (fewest, most) wall hours; None without a rate or when done.  The rate averages every launch so far.
+    """
+    if not row.get("rate") or row.get("t_earliest") is None:
+        return None
+    end = row["t_earliest"] if row["stage"] == "sample" else row["t_bound"]
+    return (max(row["t_earliest"] - row["t"], 0) / row["rate"] / 3600, max(end - row["t"], 0) / row["rate"] / 3600)
 
 
 def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:

@@ -184,7 +184,9 @@ class Steady:
         """
         if t - t0 < max(self.t_min, 2 * self.window):
             return None
-        h = np.asarray(history, dtype=float).reshape(-1, 3)
+        h = np.asarray(history, dtype=float)
+        if h.ndim != 2 or h.shape[1] != 3:
+            raise ValueError(f"history must have rows [t, velocity, centre of mass], got shape {h.shape}")
         w1 = (h[:, 0] > t - self.window) & (h[:, 0] <= t)
         w0 = (h[:, 0] > t - 2 * self.window) & (h[:, 0] <= t - self.window)
         if not (w1.any() and w0.any()):
