@@ -25,10 +25,10 @@ def _dump(path, step, z, d, typ, vx):
                     f"0 12\n0 6\n0 300\nITEM: ATOMS id type diameter x y z vx vy vz\n{rows}\n")
 
 
-def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR):
+def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR, u_of=None):
     """A finished deep-tier run at R = 3, phibar = 0.5 with N_SAMPLES synthetic snapshots: small and large grains
     uniformly mixed over 0-60 d^s, the large ones lifted by ``large_lift`` d^s and drifting by ``drift`` d^s per
-    sample."""
+    sample; down-slope velocity 0.5 z, or ``u_of(height above the base top)``."""
     sc = catalogue.chute(R, phibar, 25, "deep", initial_condition=ic)
     d = run_dir(sc, root)
     (d / "dumps").mkdir(parents=True)
@@ -49,7 +49,8 @@ def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR):
         diam = np.concatenate([np.ones(n_s), np.full(n_l, 3.0)])
         typ = np.concatenate([np.ones(n_s), np.full(n_l, 2)])
         step = int((sc.flow.settle_time + 600 + 100 * k) / sc.contact.dt)
-        _dump(d / "dumps" / f"sample_{k:03d}.txt", step, z, diam, typ, z * 0.5)
+        vx = z * 0.5 if u_of is None else u_of(z - 1.0)  # the base top is at z = 1 (base grains at 0.5, d = 1)
+        _dump(d / "dumps" / f"sample_{k:03d}.txt", step, z, diam, typ, vx)
     return d
 
 
@@ -366,3 +367,13 @@ def test_the_time_left_is_bounded_by_the_known_end_while_sampling():
     assert run_time_left(row) == (5.0, 60.0)
     assert run_time_left(row | {"stage": "sample"}) == (5.0, 5.0)
     assert run_time_left(row | {"rate": None}) is None and run_time_left(row | {"t_earliest": None}) is None
+
+
+def test_the_base_slip_is_the_grains_at_the_base_and_tells_a_sliding_flow_from_a_sheared_one(tmp_path):
+    """flow_quality's slip takes u(0) from the grains at the base top: a flow sheared from rest at the base has
+    slip ~0 (the broad coarse-grained u(0) reports more, slip_cg); the same flow sliding at 10 over the base has
+    slip ~0.15 by both."""
+    sheared = products.run_summary(_fake_run(tmp_path / "a", "small_on_top", u_of=lambda zr: np.maximum(zr, 0)))
+    sliding = products.run_summary(_fake_run(tmp_path / "b", "small_on_top", u_of=lambda zr: 10 + np.maximum(zr, 0)))
+    assert sheared["slip"] < 0.01 and sheared["slip_cg"] > 3 * sheared["slip"]
+    assert sliding["slip"] > 0.1 and sliding["slip_cg"] > 0.1

@@ -303,9 +303,11 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: profiles 2: each sample's phi_s(z), the large grains' centre of mass and the flow quality (bulk Phi, slip, n_large).
 #: profiles 3: the flow stage's history (t, mean velocity, large-grain COM per chunk) and, where a tier runs both starts
 #: of §2.1, the initial_condition dimension and steady_certificate (products.two_sided_series).
+#: profiles 4 and tcrun 2: the base slip from the grains at the base top (products.flow_quality), the coarse-grained
+#: one kept as slip_cg.
 #: fits 1: store_fits of 2026-12-16 (stored in <tier>/fits.json, checked against its series' hash, not registered).
-PRODUCER_VERSIONS: dict[str, int] = {"profiles": 3, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
-                                     "field2d": 1, "fits": 1, "tcrun": 1}
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 4, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+                                     "field2d": 1, "fits": 1, "tcrun": 2}
 
 
 def product_key(need: Need, tier: str) -> str:

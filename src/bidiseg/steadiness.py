@@ -283,7 +283,7 @@ def certificate_rows(ds) -> list[dict]:
     Returns
     -------
     list of dict
-        ``phibar``, ``start``, ``h``, ``bulk_Phi``, ``slip``, ``n_large``, ``rate_test`` (passed / failed / not run),
+        ``phibar``, ``start``, ``h``, ``bulk_Phi``, ``slip``, ``slip_cg``, ``n_large``, ``rate_test`` (passed / failed / not run),
         ``com_drift`` (d^s over the samples), ``certified``, ``max_abs_delta_phi_s``, ``noise``, ``chi``.
     """
     import json
@@ -298,7 +298,9 @@ def certificate_rows(ds) -> list[dict]:
             one = ds.sel(phibar=pb, initial_condition=ic)
             rt = cert.get("rate_tests", {}).get(str(ic))
             rows.append({"phibar": float(pb), "start": str(ic), "h": float(one.h_ic), "bulk_Phi": float(one.bulk_Phi_ic),
-                         "slip": float(one.slip_ic), "n_large": float(one.n_large_ic),
+                         "slip": float(one.slip_ic),
+                         "slip_cg": float(one.slip_cg_ic) if "slip_cg_ic" in one else float("nan"),
+                         "n_large": float(one.n_large_ic),
                          "rate_test": "not run" if rt is None else ("passed" if rt["steady"] else "failed"),
                          "com_drift": np.nan if rt is None else rt["com_drift"],
                          "certified": bool(cert.get("certified", False)),

@@ -34,7 +34,8 @@ SCHEMAS: dict[str, dict] = {
             "z_com": (("phibar", "sample"), LENGTH, "centre of mass of the large grains in each sample, above the base"),
             "t_sample": (("phibar", "sample"), TIME, "time of each sample since the flow started"),
             "bulk_Phi": (("phibar",), ONE, "bulk solids fraction: median Phi over h/4 < z < 3h/4"),
-            "slip": (("phibar",), ONE, "base slip u(0) / u(0.95 h)"),
+            "slip": (("phibar",), ONE, "base slip u(0) / u(0.95 h), u(0) of the grains at the base top (v4 on)"),
+            "slip_cg": (("phibar",), ONE, "u(0) / u(0.95 h) of the coarse-grained profile (broad c: an upper bound)"),
             "n_large": (("phibar",), ONE, "number of large grains in the flow"),
             # version 3: the flow stage's record, per worker chunk (NaN-padded between runs)
             "t_history": (("phibar", "step"), TIME, "time since the flow started, per chunk of the flow stage"),
@@ -46,6 +47,7 @@ SCHEMAS: dict[str, dict] = {
             "h_ic": (("phibar", "initial_condition"), LENGTH, "free-surface height of each start"),
             "bulk_Phi_ic": (("phibar", "initial_condition"), ONE, "bulk solids fraction of each start"),
             "slip_ic": (("phibar", "initial_condition"), ONE, "base slip u(0) / u(0.95 h) of each start"),
+            "slip_cg_ic": (("phibar", "initial_condition"), ONE, "coarse-grained u(0) / u(0.95 h) of each start"),
             "n_large_ic": (("phibar", "initial_condition"), ONE, "number of large grains of each start"),
         },
     },

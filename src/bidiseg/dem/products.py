@@ -19,7 +19,7 @@ from .scene import Scene
 from .species import Species
 
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
-           "read_dump", "run_info", "base_top", "sampled_profiles", "flow_quality", "chute_profile", "series",
+           "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "flow_quality", "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
            "merge_series", "run_summary", "compare_runs", "NULL_MARGIN", "against_null", "last_launch",
            "HISTORY_VARS", "flow_history", "tc_run",
@@ -162,16 +162,21 @@ def _profiles_of(run: dict, c: float | None) -> dict:
     zmax = float(dumps[0]["z"].max()) - z_base + 3 * c + 2 * R
     z = np.arange(0.0, zmax, DZ)
     profs, us, t, z_com = [], [], [], []
+    base_mom, base_mass = 0.0, 0.0  # mass-weighted down-slope velocity of the grains at the base top
     for d, (zi, diam, sp) in zip(dumps, run["grains"]):
         profs.append(coarse.profile_1d(zi, diam, sp, Lx, Ly, z, c))
         if "vx" in d:
             us.append(coarse.velocity_1d(zi, diam, d["vx"], Lx, Ly, z, c))
+            at_base = np.abs(zi) <= BASE_LAYER / 2
+            base_mom += float(np.sum(diam[at_base] ** 3 * d["vx"][at_base]))
+            base_mass += float(np.sum(diam[at_base] ** 3))
         large = _large(d)
         m = diam[large] ** 3
         z_com.append(float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan)
         t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.time_origin())
     return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
-            "scene": scene, "state": run["state"], "base_top": z_base, "n_large": int(np.sum(_large(dumps[0])))}
+            "scene": scene, "state": run["state"], "base_top": z_base, "n_large": int(np.sum(_large(dumps[0]))),
+            "u_base": base_mom / base_mass if base_mass > 0 else float("nan")}
 
 
 #: the worker's flow-stage record, per chunk, as series variables over ``step``
@@ -201,9 +206,20 @@ def flow_history(state: dict, scene: Scene, z_base: float) -> dict[str, np.ndarr
     return {"t_history": h[:, 0] - scene.flow.settle_time, "u_history": h[:, 1], "z_com_history": h[:, 2] - z_base}
 
 
-def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dict[str, float]:
+#: thickness (d^s) of the layer at the base top whose grains give the base velocity u(0) of the slip: the flowing
+#: grains with centres within half of it of z = 0 (the base's hollows below, the first layer above)
+BASE_LAYER = 1.0
+
+
+def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float, u_base: float | None = None) -> dict[str, float]:
     """§2.1 flow checks of one time-averaged run: h, the bulk solids fraction (median Phi over the middle half of
     the depth, h/4 < z < 3h/4) and the base slip u(0) / u(0.95 h) (the issue's target: <= 0.05).
+
+    u(0) is the velocity of the grains at the base top, ``u_base`` (mass-weighted over the flowing grains with
+    centres within :data:`BASE_LAYER` / 2 of z = 0, from the particles).  The coarse-grained profile's own u(0)
+    is also returned (``slip_cg``): with the broad width c = 0.8 d^l it averages the grains up to ~c above the base,
+    so it reports a no-slip flow sheared at its base as slipping (0.09 on the deep R = 6 runs, whose grains at the
+    base top move at 2-3 % of the surface speed).
 
     Parameters
     ----------
@@ -211,20 +227,24 @@ def flow_quality(z: np.ndarray, Phi: np.ndarray, u: np.ndarray, h: float) -> dic
         Grid, solids fraction and velocity profile.
     h : float
         Flow depth.
+    u_base : float, optional
+        The grains' velocity at the base top; without it (archives made before it was stored) ``slip`` is the
+        coarse-grained one.
 
     Returns
     -------
     dict
-        ``h``, ``bulk_Phi``, ``slip`` (NaN where undefined).
+        ``h``, ``bulk_Phi``, ``slip``, ``slip_cg`` (NaN where undefined).
     """
     z, Phi, u = np.asarray(z), np.asarray(Phi), np.asarray(u)
     mid = (z > h / 4) & (z < 3 * h / 4)
     ok_u = np.isfinite(u)
     if not np.isfinite(h) or not mid.any() or not ok_u.any():
-        return {"h": float(h), "bulk_Phi": float("nan"), "slip": float("nan")}
-    u0 = float(u[np.flatnonzero(ok_u)[0]])
+        return {"h": float(h), "bulk_Phi": float("nan"), "slip": float("nan"), "slip_cg": float("nan")}
     u95 = float(np.interp(0.95 * h, z[ok_u], u[ok_u]))
-    return {"h": float(h), "bulk_Phi": float(np.nanmedian(Phi[mid])), "slip": u0 / u95 if u95 else float("nan")}
+    slip_cg = float(u[np.flatnonzero(ok_u)[0]]) / u95 if u95 else float("nan")
+    slip = slip_cg if u_base is None else (u_base / u95 if u95 else float("nan"))
+    return {"h": float(h), "bulk_Phi": float(np.nanmedian(Phi[mid])), "slip": slip, "slip_cg": slip_cg}
 
 
 def chute_profile(run_dir: Path, c: float | None = None) -> xr.Dataset:
@@ -263,12 +283,13 @@ def _chute_profile(run: dict, c: float | None) -> xr.Dataset:
     else:
         u = np.full_like(z, np.nan)
     u = np.where(z <= h, u, np.nan)
-    q = flow_quality(z, avg.Phi, u, h)
+    q = flow_quality(z, avg.Phi, u, h, u_base=sp["u_base"] if us else None)
     hist = flow_history(sp["state"], sp["scene"], sp["base_top"])
     return xr.Dataset(
         {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", u), "h": h,
          "phi_s_samples": (("sample", "z"), per_sample), "z_com": ("sample", sp["z_com"]),
-         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "n_large": sp["n_large"]}
+         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "slip_cg": q["slip_cg"],
+         "n_large": sp["n_large"]}
         | {k: ("step", v) for k, v in hist.items()},
         coords={"z": z},
         attrs={"base_top": sp["base_top"], "c": c, "n_samples": len(profs), "steady_at": state.get("steady_at"),
@@ -293,9 +314,9 @@ def tc_run(run_dir: Path) -> xr.Dataset:
     """
     scene, _, prov = run_info(Path(run_dir))
     ds = chute_profile(Path(run_dir))
-    for k in ("h", "bulk_Phi", "slip", "n_large"):
+    for k in ("h", "bulk_Phi", "slip", "slip_cg", "n_large"):
         ds.attrs[k] = float(ds[k])
-    ds = ds.drop_vars(["h", "bulk_Phi", "slip", "n_large"])
+    ds = ds.drop_vars(["h", "bulk_Phi", "slip", "slip_cg", "n_large"])
     ds.attrs["steady_detected_at"] = json.dumps(ds.attrs.pop("steady_at"))  # null: a fixed window, no detector
     return ds.assign_attrs(_provenance(scene, last_launch(prov)) | {
         "R": scene.particles.R, "theta": scene.flow.theta, "phibar": scene.particles.phibar,
@@ -329,7 +350,7 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
 #: §2.1's two starts, in the order of the ``initial_condition`` dimension
 INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
 #: per-run variables of a series, kept per start as ``<name>_ic`` in a two-sided series
-PER_START_VARS = ("phi_s", "h", "bulk_Phi", "slip", "n_large")
+PER_START_VARS = ("phi_s", "h", "bulk_Phi", "slip", "slip_cg", "n_large")
 #: per-sample variables, which gain an ``initial_condition`` dimension after phibar in a two-sided series
 PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "t_sample")
 
@@ -420,7 +441,7 @@ def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset
         return np.where(n > 0, np.nansum(a, axis=1) / np.maximum(n, 1), np.nan)
 
     data = {}
-    for var in ("phi_s", "Phi", "u", "h", "bulk_Phi", "slip", "n_large"):
+    for var in ("phi_s", "Phi", "u", "h", "bulk_Phi", "slip", "slip_cg", "n_large"):
         arr = stacked(var)
         data[var] = (("phibar",) + first[var].dims[1:], ic_mean(arr))
         if var in PER_START_VARS:
@@ -519,7 +540,7 @@ def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c:
          "z_com": (("phibar", "sample"), stack_samples("z_com")),
          "t_sample": (("phibar", "sample"), stack_samples("t_sample")),
          "bulk_Phi": ("phibar", per_run("bulk_Phi")), "slip": ("phibar", per_run("slip")),
-         "n_large": ("phibar", per_run("n_large"))}
+         "slip_cg": ("phibar", per_run("slip_cg")), "n_large": ("phibar", per_run("n_large"))}
         | {var: (("phibar", "step"), stack_history(var)) for var in HISTORY_VARS},
         coords={"phibar": phibar, "z": z},
         attrs={
@@ -908,6 +929,17 @@ def _per_run(ds: xr.Dataset) -> dict[str, dict[str, object]]:
     return out
 
 
+def _legacy_slip(ds: xr.Dataset) -> xr.Dataset:
+    """A series archived before profiles v4 holds the coarse-grained slip as ``slip``: move it to ``slip_cg`` (and
+    leave ``slip``, the grains' one, NaN), so a merged series never mixes the two definitions."""
+    if "slip" not in ds.data_vars or "slip_cg" in ds.data_vars:
+        return ds
+    out = ds.assign(slip_cg=ds["slip"], slip=ds["slip"] * np.nan)
+    if "slip_ic" in ds.data_vars:
+        out = out.assign(slip_cg_ic=ds["slip_ic"], slip_ic=ds["slip_ic"] * np.nan)
+    return out
+
+
 def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.Dataset, list[str]]:
     """Merge a newly assembled series into the archived one: no phibar the archive had is ever dropped.
 
@@ -938,6 +970,8 @@ def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.
     ValueError
         If the series differ in R, theta, tier or c, or a variable does not have phibar as its first dimension.
     """
+    old = _legacy_slip(old)
+
     def differ(x, y) -> bool:
         try:
             return abs(float(x) - float(y)) > 1e-9 * max(1.0, abs(float(x)))
@@ -1012,7 +1046,7 @@ def run_summary(run_dir: Path, c: float | None = None) -> dict:
     """
     p = chute_profile(Path(run_dir), c)
     out = {k: p[k].values for k in ("z", "phi_s", "phi_s_samples", "z_com", "t_sample")}
-    out |= {k: float(p[k]) for k in ("h", "bulk_Phi", "slip", "n_large")}
+    out |= {k: float(p[k]) for k in ("h", "bulk_Phi", "slip", "slip_cg", "n_large")}
     return out | {k: p.attrs[k] for k in ("name", "wall_seconds", "n_atoms", "t_c", "steady_at")}
 
 
