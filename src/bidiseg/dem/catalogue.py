@@ -51,10 +51,11 @@ TIERS: dict[str, dict] = {
              "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
 }
 
-#: measured throughput of the deep tier's first run (t_c pair at R = 6, phibar = 0.5, 13,155 grains, 2026-12-14, a
-#: second deep run on the other core): 0.9-1.4 M atom-steps/s per run; LAMMPS' own timer over 2000 steps of the
-#: flow: 1.36 M alone, neighbour lists 44 % of the time (rebuilt every 4 steps in a fast, 100 d^s deep flow)
-DEEP_THROUGHPUT = 1.0e6
+#: measured throughput of a deep run, atom-steps per second on one core with a second deep run on the other.  The
+#: t_c pair (R = 6, phibar = 0.5, 13,155 grains, 2026-12-14, neighbour skin 0.3): 0.9-1.4 M (the lists were rebuilt
+#: every 2-4 steps in this fast, 100 d^s deep flow); chute_R6_phi0.5_th25 at t = 800-880 with the deep skin of 0.6
+#: (dem.deck.NEIGHBOR_SKIN, 2026-12-16): 1.47 and 1.53 M per 40-time-unit chunk, 1.15 M before it.
+DEEP_THROUGHPUT = 1.4e6
 
 #: the deep tier's priority runs (issue 13): either side of phi_n at both size ratios, each from both starts
 DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
