@@ -163,3 +163,38 @@ def test_the_check_catches_an_undocumented_function():
     assert _function_problems("bare", bare) == ["bare(x): no Parameters section",
                                                 "bare: returns a value but has no Returns section"]
     assert _function_problems("none", lambda: None) == ["none: no docstring"]
+
+
+def _docstrings(module):
+    """(qualified name, docstring) of every public function, class, method and property defined in ``module``."""
+    for name, obj in _public(module).items():
+        yield name, inspect.getdoc(obj) or ""
+        if inspect.isclass(obj):
+            for mname, m in vars(obj).items():
+                if not mname.startswith("_") and (inspect.isfunction(m) or isinstance(m, property)):
+                    yield f"{name}.{mname}", inspect.getdoc(m) or ""
+
+
+def _substitution_errors(doc: str) -> list[str]:
+    """The 'undefined substitution' errors docutils reports for ``doc`` (``|text|`` is an RST substitution: the
+    API page's -W build fails on it)."""
+    import io
+
+    from docutils.core import publish_doctree
+
+    stream = io.StringIO()
+    publish_doctree(doc, settings_overrides={"report_level": 3, "halt_level": 5, "warning_stream": stream})
+    return [ln for ln in stream.getvalue().splitlines() if "Undefined substitution" in ln]
+
+
+@pytest.mark.parametrize("modname", MODULES)
+def test_docstrings_hold_no_rst_substitutions(modname):
+    """|x| in a docstring is an RST substitution reference, an error in the API page's build (three slipped in)."""
+    mod = importlib.import_module(modname)
+    bad = {name: errs for name, doc in _docstrings(mod) if (errs := _substitution_errors(doc))}
+    assert not bad, f"{modname}: write 'the absolute value of x', not |x|: {bad}"
+
+
+def test_the_substitution_check_catches_one():
+    assert _substitution_errors("The change is (|delta bulk Phi|) large.")
+    assert not _substitution_errors("The change is (abs(delta bulk Phi)) large; a | b is fine.")

@@ -1098,7 +1098,7 @@ def against_null(cmp: dict, null: dict) -> dict:
     Returns
     -------
     dict
-        ``phi_s`` and ``bulk_Phi`` (rms of delta phi^s; |delta bulk Phi|): ``"exceeds"`` when the change under
+        ``phi_s`` and ``bulk_Phi`` (rms of delta phi^s; absolute delta bulk Phi): ``"exceeds"`` when the change under
         test is at least :data:`NULL_MARGIN` times the null's, ``"comparable"`` between 1 and that, ``"within"``
         up to 1; ``phi_s_ratio`` and ``bulk_Phi_ratio``: test / null (1 when both are 0).
     """

@@ -178,8 +178,8 @@ class Steady:
         Returns
         -------
         dict or None
-            None before the test can be made; else ``dv_rel`` (|change of the mean velocity| / its last mean),
-            ``dcom_dl`` (|change of the centre of mass| in d^l), the tolerances ``rel_velocity`` and ``com``, and
+            None before the test can be made; else ``dv_rel`` (the absolute change of the mean velocity over its last mean),
+            ``dcom_dl`` (the absolute change of the centre of mass, in d^l), the tolerances ``rel_velocity`` and ``com``, and
             ``steady``: both within them.
         """
         if t - t0 < max(self.t_min, 2 * self.window):

@@ -188,7 +188,7 @@ class Worker:
 
     def steady_reached(self, t: float) -> bool:
         """Plateau of ``state["history"]`` ([t, vx, com] rows): the means over the last two windows differ by
-        <= rel_velocity (velocity) and <= com d^l (the large grains' centre of mass); :meth:`Steady.plateau`.
+        <= rel_velocity (velocity) and <= com d^l (the large grains' centre of mass); :meth:`bidiseg.dem.scene.Steady.plateau`.
 
         Parameters
         ----------
