@@ -377,3 +377,13 @@ def test_the_base_slip_is_the_grains_at_the_base_and_tells_a_sliding_flow_from_a
     sliding = products.run_summary(_fake_run(tmp_path / "b", "small_on_top", u_of=lambda zr: 10 + np.maximum(zr, 0)))
     assert sheared["slip"] < 0.01 and sheared["slip_cg"] > 3 * sheared["slip"]
     assert sliding["slip"] > 0.1 and sliding["slip_cg"] > 0.1
+
+
+def test_a_deep_series_with_one_start_finished_is_two_sided_and_not_certified(tmp_path):
+    """products.series at a tier that runs both starts: the first finished run (small on top) already gives the
+    initial_condition dimension and a certificate that names the missing start (it once gave a one-sided series
+    with no certificate, which the fits would have taken ungated)."""
+    ds = products.series([_fake_run(tmp_path, "small_on_top", seed=1)])
+    assert list(ds.initial_condition.values) == list(products.INITIAL_CONDITIONS)
+    cert = _cert(ds)
+    assert not cert["certified"] and "one initial condition" in cert["reason"]

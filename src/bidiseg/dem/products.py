@@ -336,13 +336,18 @@ def series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset:
     Returns
     -------
     xarray.Dataset
-        One run per phibar (every run small-on-top): the ``profiles`` schema.  With both initial conditions of
-        §2.1 (tier ``deep``, ``paper``), see :func:`two_sided_series`: the series profile is their mean, each
+        One run per phibar (every run small-on-top): the ``profiles`` schema.  At a tier that runs both initial
+        conditions of §2.1 (``deep``, ``paper``: ``both_ics``), or with any run large on top, see
+        :func:`two_sided_series`: the series profile is their mean, each
         start's profiles and samples are kept along ``initial_condition``, and ``steady_certificate`` says which
         phibar are certified steady.
     """
-    ics = {run_info(Path(d))[0].flow.initial_condition for d in run_dirs}
-    if ics != {"small_on_top"}:
+    from .catalogue import TIERS
+
+    scenes = [run_info(Path(d))[0] for d in run_dirs]
+    # two-sided when the tier runs both starts (even while only one has finished: its certificate then says the
+    # other start is missing) or any run started large on top
+    if any(TIERS.get(sc.tier, {}).get("both_ics") or sc.flow.initial_condition != "small_on_top" for sc in scenes):
         return two_sided_series(run_dirs, c)
     return _one_sided_series(run_dirs, c)
 
