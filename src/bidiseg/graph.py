@@ -870,7 +870,9 @@ def store_fits(tier: str, root: Path) -> Path:
             fits[kind] = {"params": f.params, "stderr": f.stderr, "rms": f.rms, "n_points": f.n,
                           "n_profiles": n_prof, "success": f.success}
         out[e["file"]] = {"sha256": reg.hashes()[e["file"]], "selectors": e["selectors"], "fits": fits,
-                          "excluded_phibar": sorted(excluded)} | ({"inclusion": gate, "excluded_why": excluded} if gate else {})
+                          "n_profiles": n_prof, "excluded_phibar": sorted(excluded)}
+        if gate:
+            out[e["file"]] |= {"inclusion": gate, "excluded_why": excluded}
     path = fits_path(tier, root)
     tmp = path.with_name(".fits.json.tmp")
     tmp.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
@@ -931,7 +933,8 @@ def read_fits(need: Need, tier: str, root: Path | None = None) -> dict:
     -------
     dict
         ``file`` (the series fitted), ``sha256`` (its hash when fitted), ``selectors``, ``excluded_phibar``
-        (the registered deviations left out) and ``fits``: per flux kind either ``params``, ``stderr``, ``rms``,
+        (the runs left out), ``n_profiles`` (the profiles left to fit; absent from fits stored before it was) and
+        ``fits``: per flux kind either ``params``, ``stderr``, ``rms``,
         ``n_points``, ``n_profiles``, ``success``, or ``failed`` (why) and ``n_profiles``.
 
     Raises
