@@ -18,10 +18,14 @@ KEYS = Path(__file__).parent / "data" / "scene_keys.json"
 
 
 def test_existing_scene_keys_are_frozen():
+    """Every frozen key holds, except those re-keyed by raising t_max (tests/data/scene_rekeys.json, each checked to
+    be a continuation of its frozen key in test_adopt.py)."""
     frozen = json.loads(KEYS.read_text())
+    rekeys = json.loads((KEYS.parent / "scene_rekeys.json").read_text())["rekeys"]
     for tier, keys in frozen.items():
         now = {n: s.key() for n, s in catalogue.catalogue(tier).items()}
-        assert {n: now.get(n) for n in keys} == keys, tier
+        want = {n: rekeys.get(tier, {}).get(n, {}).get("to", k) for n, k in keys.items()}
+        assert {n: now.get(n) for n in keys} == want, tier
 
 
 def test_a_non_default_new_field_changes_the_key_and_round_trips():

@@ -16,14 +16,21 @@ from dataclasses import replace
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
-__all__ = ["TIERS", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
+__all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
            "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
            "TC_PAIR_SEED_TWIN", "tc_pair",
            "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
            "claim_deviation"]
 
-#: chute parameters per tier: box (in d^l) for R < 4 and R >= 4, mass per area, t_c, steady detection, sampling
-#: (its value is long: read it in the source, or print it)
+#: the longest flow stage (t_max, (d^s/g)^(1/2)) of a deep or paper run at R < 4 (R >= 4: 6000).  Raised from 6000
+#: on 2026-12-16 (session 8) by measurement: the deep R = 3, phibar = 0.5 small-on-top run's large-grain centre of
+#: mass approaches its plateau with tau ~ 3400 (an exponential fit to t = 120-3080; R = 6, phibar = 0.5: tau ~ 600),
+#: so the steady test (<= 0.05 d^l per 200-unit window) passes near t ~ 10^4, and the transient model with Table 1
+#: puts phibar = 0.9 later still.  The running run continues under the new key (:func:`bidiseg.dem.run.adopt`).
+R3_T_MAX = 20000.0
+
+#: chute parameters per tier: box (in d^l) and, where a pair, steady detection for R < 4 and R >= 4, mass per area,
+#: t_c, sampling (its value is long: read it in the source, or print it)
 #:
 #: :meta hide-value:
 TIERS: dict[str, dict] = {
@@ -40,7 +47,8 @@ TIERS: dict[str, dict] = {
     # running run is orphaned; the settle drag is the deep tier's fix for the 250 d^s fall that lost atoms.)
     "paper": {"box": ((12, 8), (12, 8)), "mass": paper.MASS_PER_AREA, "t_c": 0.005, "settle": 80.0,
               "base": "mixed", "both_ics": True, "settle_damping": 0.2,
-              "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
+              "steady": (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX),
+                         S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0)), "samples": (10, 100.0)},
     # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
     # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off: the convergence pair (2026-12-16)
     # found it NOT converged against 0.02 (bulk Phi 0.693 vs 0.678, phi^s rms 0.09, chi 6.4 at equal times in the
@@ -49,7 +57,8 @@ TIERS: dict[str, dict] = {
     # accuracy costs)
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
-             "steady": S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0), "samples": (10, 100.0)},
+             "steady": (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX),
+                        S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0)), "samples": (10, 100.0)},
 }
 
 #: measured throughput of a deep run, atom-steps per second on one core with a second deep run on the other.  The
@@ -185,7 +194,7 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
                                 intruder=phibar is None),
         contact=S.Contact(t_c=t["t_c"]),
         outputs=S.Outputs(n_samples=n, sample_every=every, **outputs),
-        steady=t["steady"],
+        steady=t["steady"] if isinstance(t["steady"], S.Steady) else t["steady"][0 if R < 4 else 1],
         tier=tier,
         seed=seed,
     )

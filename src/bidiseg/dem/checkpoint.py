@@ -100,6 +100,7 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     """Checkpoint every unfinished run under ``runs`` into ``dest``; return the archives written.
 
     With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed.
+    A run continued under a new key (:func:`bidiseg.dem.run.adopt`) replaces its predecessor's checkpoint.
     A run without a ``restart.bin`` yet is skipped.  Each archive's SHA-256, size, stage, wall time, number of
     samples and time of saving are recorded in ``dest/MANIFEST.json``.
 
@@ -128,9 +129,8 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     for run in sorted(p for p in Path(runs).iterdir() if (p / "state.json").exists()):
         state = json.loads((run / "state.json").read_text())
         if state.get("stage") == "done":
-            if prune and run.name in man:
-                (dest / f"{run.name}.tar.xz").unlink(missing_ok=True)
-                del man[run.name]
+            if prune:
+                _drop(dest, man, [run.name, *_adopted_from(run)])
             continue
         if not (run / "restart.bin").exists():
             continue
@@ -144,8 +144,23 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
                          "wall_s": round(st.get("wall", 0.0), 1), "samples": st.get("samples", 0),
                          "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         written.append(dest / f"{run.name}.tar.xz")
+        _drop(dest, man, _adopted_from(run))  # its predecessor's checkpoint (bidiseg.dem.run.adopt): superseded
     _write_manifest(dest, man)
     return written
+
+
+def _drop(dest: Path, man: dict, names: list[str]) -> None:
+    """Remove these checkpoints (archive and manifest entry), where present."""
+    for name in names:
+        if name in man:
+            (dest / f"{name}.tar.xz").unlink(missing_ok=True)
+            del man[name]
+
+
+def _adopted_from(run: Path) -> list[str]:
+    """The run directories ``run`` continued (``provenance.json`` ``adopted``, :func:`bidiseg.dem.run.adopt`)."""
+    p = run / "provenance.json"
+    return [a["from"] for a in json.loads(p.read_text()).get("adopted", [])] if p.exists() else []
 
 
 def restore(run: Path, src: Path | None = None) -> bool:

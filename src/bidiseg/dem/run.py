@@ -15,7 +15,7 @@ from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import Scene
 
 __all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "run_time_left",
-           "regenerate"]
+           "adopt", "regenerate"]
 
 
 def run_dir(scene: Scene, root: Path) -> Path:
@@ -228,6 +228,98 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[st
     tmp.replace(p)
 
 
+def _without_t_max(spec: dict) -> dict:
+    return {**spec, "steady": {k: v for k, v in spec["steady"].items() if k != "t_max"}}
+
+
+def _bound_reached(st: dict) -> bool:
+    """Whether a run's trajectory already depends on its t_max: it left the flow (or shear) stage by reaching it.
+    A chute that went on to sample because it was steady (``steady_at`` set) has not."""
+    return st.get("stage") in ("sample", "done") and st.get("steady_at") is None
+
+
+def _worker_running(d: Path) -> bool:
+    """Whether a worker process is running in ``d`` (Linux: its command line names the directory)."""
+    needle = str(d).encode()
+    for cmd in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if b"bidiseg.dem.worker" in (blob := cmd.read_bytes()) and needle in blob:
+                return True
+        except OSError:
+            continue
+    return False
+
+
+def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None:
+    """Continue, as ``scene``, the run of a predecessor that differs from it only by a smaller ``steady.t_max``.
+
+    Raising a run's bound changes its key but not its trajectory: the deck is the same (t_max enters no LAMMPS
+    command) and the worker decides when to stop only when the bound is reached.  So a run of the old key that has
+    not reached its bound (still settling or flowing, or gone on to sample because it was steady) is the new
+    scene's run so far.  It is moved (one rename) to the new run directory, its ``scene.json`` rewritten, and the
+    adoption recorded in its ``provenance.json`` (``adopted``: the old directory, the time reached, both bounds).
+    A predecessor found only as a committed checkpoint (data/inflight) is restored first.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run to continue.
+    root : Path
+        The directory of run directories.
+    inflight : Path, optional
+        Where committed checkpoints are (default :func:`bidiseg.dem.checkpoint.inflight_root`).
+
+    Returns
+    -------
+    Path or None
+        The new run directory, or None when there is nothing to adopt (no predecessor, or one past its bound).
+
+    Raises
+    ------
+    RuntimeError
+        If a worker is still running in the predecessor, or more than one predecessor qualifies.
+    """
+    import datetime
+
+    from .checkpoint import _manifest, inflight_root, restore
+
+    root, d, spec = Path(root), run_dir(scene, root), scene.spec()
+    prefix = f"{scene.name}-{scene.tier}-"
+    names = {p.name for p in root.glob(prefix + "*") if (p / "scene.json").exists()}
+    inflight = Path(inflight or inflight_root())
+    names |= {n for n in _manifest(inflight) if n.startswith(prefix)}
+    found = []
+    for name in sorted(names - {d.name}):
+        old = root / name
+        if not (old / "scene.json").exists() and not restore(old, inflight):
+            continue
+        o = json.loads((old / "scene.json").read_text())
+        st = json.loads((old / "state.json").read_text()) if (old / "state.json").exists() else {}
+        if (_without_t_max(o) == _without_t_max(spec) and o["steady"]["t_max"] < spec["steady"]["t_max"]
+                and not _bound_reached(st)):
+            found.append((old, o, st))
+    if not found:
+        return None
+    if len(found) > 1:
+        raise RuntimeError(f"{scene.name}: more than one run to continue ({', '.join(str(f[0]) for f in found)}): "
+                           "remove all but one")
+    old, o, st = found[0]
+    if _worker_running(old):
+        raise RuntimeError(f"{old}: a worker is running in it; stop it before continuing it as {d.name}")
+    prov_p = old / "provenance.json"
+    prov = json.loads(prov_p.read_text()) if prov_p.exists() else {"launches": []}
+    t = st["history"][-1][0] if st.get("history") else None
+    prov.setdefault("adopted", []).append({
+        "from": old.name, "t": t, "stage": st.get("stage"), "t_max_from": o["steady"]["t_max"],
+        "t_max_to": spec["steady"]["t_max"], "when": datetime.datetime.now(datetime.UTC).isoformat()})
+    for path, text in ((prov_p, json.dumps(prov, indent=1)), (old / "scene.json", json.dumps(spec, indent=1, sort_keys=True))):
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+    old.replace(d)
+    return d
+
+
 def _launcher_or_none(launcher: str | None) -> str | None:
     """The launcher template in force (``launcher``, else ``$BIDISEG_LAUNCHER``), its program found on PATH."""
     template = resolve_launcher(launcher)
@@ -248,7 +340,8 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
     (default: ``$BIDISEG_LAUNCHER`` if set; see :func:`bidiseg.dem.engine.check_launcher`).
 
     A missing run directory is first restored from its committed checkpoint, if any
-    (:func:`bidiseg.dem.checkpoint.restore`); each launch is appended to the run's ``provenance.json``.
+    (:func:`bidiseg.dem.checkpoint.restore`), else continued from a run of the scene with a smaller t_max
+    (:func:`adopt`); each launch is appended to the run's ``provenance.json``.
 
     Parameters
     ----------
@@ -286,7 +379,9 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
     if not (d / "state.json").exists():
         from .checkpoint import restore
 
-        restore(d)  # a checkpoint committed by an earlier session, if any (data/inflight)
+        # a checkpoint committed by an earlier session (data/inflight), else a run of the same scene with a smaller
+        # t_max that has not reached it (the same trajectory: adopt)
+        restore(d) or adopt(scene, root)
     d.mkdir(parents=True, exist_ok=True)
     spec = scene.spec()
     sj = d / "scene.json"

@@ -1,0 +1,110 @@
+"""Raising a run's t_max changes its key, not its trajectory: bidiseg.dem.run.adopt continues the old key's run as
+the new scene when it has not reached its bound, and never otherwise; checkpoints follow; a re-keyed scene is
+allowed only as such a continuation (tests/data/scene_rekeys.json)."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from bidiseg.dem import catalogue, checkpoint
+from bidiseg.dem.run import adopt, run_dir
+
+REKEYS = Path(__file__).parent / "data" / "scene_rekeys.json"
+
+
+def _scenes(t_max_old=6000.0):
+    new = catalogue.catalogue("deep")["chute_R3_phi0.5_th25"]
+    return replace(new, steady=replace(new.steady, t_max=t_max_old)), new
+
+
+def _run(root, scene, stage="flow", steady_at=None):
+    d = run_dir(scene, root)
+    (d / "dumps").mkdir(parents=True)
+    (d / "restart.bin").write_bytes(os.urandom(2048))
+    st = {"stage": stage, "wall": 5.0, "samples": 0, "history": [[3080.0, 80.6, 56.7]], "stage_start": 80.0}
+    if stage in ("sample", "done"):
+        st["steady_at"] = steady_at
+    (d / "state.json").write_text(json.dumps(st))
+    (d / "scene.json").write_text(json.dumps(scene.spec(), indent=1, sort_keys=True))
+    (d / "provenance.json").write_text(json.dumps({"launches": [{"deck_hash": "1b8d7e88fb711718"}]}))
+    return d
+
+
+def test_a_flowing_run_is_continued_under_the_raised_bound(tmp_path):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old)
+    restart = (d_old / "restart.bin").read_bytes()
+    d = adopt(new, tmp_path, inflight=tmp_path / "none")
+    assert d == run_dir(new, tmp_path) and not d_old.exists()
+    assert json.loads((d / "scene.json").read_text()) == new.spec()
+    assert (d / "restart.bin").read_bytes() == restart
+    rec = json.loads((d / "provenance.json").read_text())["adopted"]
+    assert rec[0]["from"] == d_old.name and rec[0]["t"] == 3080.0
+    assert (rec[0]["t_max_from"], rec[0]["t_max_to"]) == (6000.0, catalogue.R3_T_MAX)
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None  # nothing left to adopt
+
+
+@pytest.mark.parametrize("stage, steady_at, adopted", [("sample", None, False), ("done", None, False),
+                                                       ("sample", 3000.0, True), ("settle", None, True)])
+def test_only_a_run_that_has_not_reached_its_bound_is_adopted(tmp_path, stage, steady_at, adopted):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old, stage, steady_at)
+    got = adopt(new, tmp_path, inflight=tmp_path / "none")
+    assert (got is not None) == adopted and d_old.exists() != adopted
+
+
+def test_a_run_differing_in_anything_but_a_smaller_t_max_is_not_adopted(tmp_path):
+    old, new = _scenes()
+    other = replace(old, steady=replace(old.steady, window=100.0))  # same name, another detector
+    _run(tmp_path, other)
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None
+    longer, _ = _scenes(t_max_old=30000.0)  # a larger bound is not a prefix of the new run
+    _run(tmp_path, longer)
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None
+
+
+def test_a_checkpointed_predecessor_is_restored_adopted_and_its_checkpoint_superseded(tmp_path):
+    old, new = _scenes()
+    _run(tmp_path / "was", old)
+    checkpoint.save(tmp_path / "was", tmp_path / "inflight")
+    d = adopt(new, tmp_path / "runs", inflight=tmp_path / "inflight")
+    assert d is not None and (d / "restart.bin").exists()
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    man = json.loads((tmp_path / "inflight" / "MANIFEST.json").read_text())
+    assert list(man) == [d.name] and [p.name for p in (tmp_path / "inflight").glob("*.tar.xz")] == [d.name + ".tar.xz"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
+def test_a_run_with_a_live_worker_is_not_moved(tmp_path):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old)
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "bidiseg.dem.worker", str(d_old)])
+    try:
+        for _ in range(200):  # until the child has exec'd (its command line is visible)
+            if b"bidiseg.dem.worker" in Path(f"/proc/{proc.pid}/cmdline").read_bytes():
+                break
+            time.sleep(0.01)
+        with pytest.raises(RuntimeError, match="a worker is running"):
+            adopt(new, tmp_path, inflight=tmp_path / "none")
+    finally:
+        proc.kill()
+    assert d_old.exists()
+
+
+def test_every_rekeyed_scene_is_a_continuation_of_its_frozen_key():
+    """A frozen key may change only by raising t_max (tests/data/scene_rekeys.json): the old key is recomputed from
+    the scene now with the old bound, so the archived or running run of that key is adopted, never orphaned."""
+    frozen = json.loads((Path(__file__).parent / "data" / "scene_keys.json").read_text())
+    for tier, rekeyed in json.loads(REKEYS.read_text())["rekeys"].items():
+        cat = catalogue.catalogue(tier)
+        for name, r in rekeyed.items():
+            sc = cat[name]
+            assert sc.key() == r["to"] and frozen[tier][name] == r["from"], (tier, name)
+            assert replace(sc, steady=replace(sc.steady, t_max=r["t_max_from"])).key() == r["from"], (tier, name)
+            assert sc.steady.t_max > r["t_max_from"], (tier, name)
