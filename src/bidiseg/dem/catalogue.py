@@ -53,8 +53,8 @@ TIERS: dict[str, dict] = {
     # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off: the convergence pair (2026-12-16)
     # found it NOT converged against 0.02 (bulk Phi 0.693 vs 0.678, phi^s rms 0.09, chi 6.4 at equal times in the
     # transient; against the seed twin TC_PAIR_SEED_TWIN, the null, the phi^s change is 4.6x the run-to-run spread,
-    # bulk Phi's 0.7x), and 0.02 doubles the priority set (~180 core-hours at DEEP_THROUGHPUT; book: What DEM
-    # accuracy costs)
+    # bulk Phi's 0.7x), and 0.02 doubles the priority set (~330 core-hours against ~165, at DEEP_THROUGHPUT and the
+    # measured flow times; book: What DEM accuracy costs)
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
              "steady": (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX),
