@@ -108,3 +108,85 @@ def test_every_rekeyed_scene_is_a_continuation_of_its_frozen_key():
             assert sc.key() == r["to"] and frozen[tier][name] == r["from"], (tier, name)
             assert replace(sc, steady=replace(sc.steady, t_max=r["t_max_from"])).key() == r["from"], (tier, name)
             assert sc.steady.t_max > r["t_max_from"], (tier, name)
+
+
+def test_a_run_whose_worker_holds_its_lock_is_not_moved(tmp_path):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old)
+    code = "import sys, time; from bidiseg.dem.lock import hold; h = hold(sys.argv[1]); print('held', flush=True); time.sleep(60)"
+    proc = subprocess.Popen([sys.executable, "-c", code, str(d_old)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        with pytest.raises(RuntimeError, match="a worker is running"):
+            adopt(new, tmp_path, inflight=tmp_path / "none")
+    finally:
+        proc.kill()
+        proc.wait()
+    assert d_old.exists()
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is not None  # released with its process
+
+
+def test_an_adoption_cut_short_after_its_rename_is_finished(tmp_path):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old)
+    d_new = run_dir(new, tmp_path)
+    d_old.replace(d_new)  # renamed, scene.json and provenance not yet rewritten
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") == d_new
+    assert json.loads((d_new / "scene.json").read_text()) == new.spec()
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None  # done: nothing more, one record
+    assert len(json.loads((d_new / "provenance.json").read_text())["adopted"]) == 1
+
+
+def test_only_a_directory_named_by_its_own_key_is_adopted_and_never_into_a_used_one(tmp_path):
+    old, new = _scenes()
+    d_old = _run(tmp_path, old)
+    d_old.rename(d_old.with_name(d_old.name + ".restoring"))  # an interrupted restore's leftover
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None
+    d_old.with_name(d_old.name + ".restoring").rename(d_old)
+    (run_dir(new, tmp_path)).mkdir()
+    (run_dir(new, tmp_path) / "placement.data").write_text("x")  # a failed fresh start left files
+    with pytest.raises(RuntimeError, match="already holds files"):
+        adopt(new, tmp_path, inflight=tmp_path / "none")
+    assert d_old.exists()
+
+
+def test_a_superseded_checkpoint_is_neither_restored_nor_saved_again(tmp_path):
+    old, new = _scenes()
+    _run(tmp_path / "runs", old)
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    d = adopt(new, tmp_path / "runs", inflight=tmp_path / "inflight")
+    # before any save: the predecessor's checkpoint is still committed, but is not restored beside its successor
+    assert checkpoint.restore_all(tmp_path / "runs", tmp_path / "inflight") == []
+    stale = _run(tmp_path / "runs", old)  # a stale copy restored by hand
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    man = json.loads((tmp_path / "inflight" / "MANIFEST.json").read_text())
+    assert list(man) == [d.name] and stale.name not in man
+
+
+def test_the_run_lock_is_exclusive_and_released_on_close(tmp_path):
+    from bidiseg.dem.lock import RunLockedError, hold
+
+    h = hold(tmp_path)
+    with pytest.raises(RunLockedError, match="a worker is running"):
+        hold(tmp_path)
+    h.close()
+    hold(tmp_path).close()
+
+
+def test_a_second_worker_on_a_locked_run_refuses_before_writing(tmp_path):
+    pytest.importorskip("lammps")
+    from bidiseg.dem.engine import environment
+    from bidiseg.dem.lock import hold
+
+    sc = catalogue.catalogue("smoke")["chute_R3_phi0.5_th25"]
+    d = run_dir(sc, tmp_path)
+    d.mkdir()
+    (d / "scene.json").write_text(json.dumps(sc.spec()))
+    h = hold(d)
+    try:
+        r = subprocess.run([sys.executable, "-m", "bidiseg.dem.worker", str(d)], env=environment(),
+                           capture_output=True, text=True, timeout=300)
+    finally:
+        h.close()
+    assert r.returncode != 0 and "a worker is running" in r.stderr
+    assert not (d / "state.json").exists() and not (d / "placement.data").exists()

@@ -251,7 +251,8 @@ def test_simulated_time_is_expected_time_stopped_at_the_steady_state():
 
     sc = catalogue.chute(3, 0.5, 25, "mini")
     assert graph.simulated_time(sc) == expected_time(sc)
-    assert graph.simulated_time(sc, 300.0) == pytest.approx(expected_time(sc) - (sc.steady.t_max - 300.0))
+    # steady_detected_at is on the run's clock, which includes the settling: counted once
+    assert graph.simulated_time(sc, 300.0) == pytest.approx(300.0 + sc.outputs.n_samples * sc.outputs.sample_every)
 
 
 def test_every_dataset_has_one_producer_one_version_and_one_schema():

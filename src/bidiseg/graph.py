@@ -340,7 +340,8 @@ def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
     scene : Scene
         The run's scene.
     steady_at : float, optional
-        When its steady state was detected (the dataset's ``steady_detected_at``).
+        When its steady state was detected (the dataset's ``steady_detected_at``: the run's clock, which includes
+        the settling before the flow stage).
 
     Returns
     -------
@@ -351,7 +352,8 @@ def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
 
     from .dem.run import expected_time
 
-    return expected_time(replace(scene, steady=replace(scene.steady, t_max=steady_at or scene.steady.t_max)))
+    flow = steady_at - getattr(scene.flow, "settle_time", 0.0) if steady_at else scene.steady.t_max
+    return expected_time(replace(scene, steady=replace(scene.steady, t_max=flow)))
 
 
 def inventory(tier: str, root: Path | None = None) -> list[dict]:

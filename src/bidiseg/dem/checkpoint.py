@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..cbook import sha256 as file_sha256
 
-__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all"]
+__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek"]
 
 #: the files a run resumes from (``placement.data`` is only needed for a fresh start)
 RESUME_FILES = ("scene.json", "provenance.json", "state.json", "restart.bin")
@@ -100,7 +100,9 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     """Checkpoint every unfinished run under ``runs`` into ``dest``; return the archives written.
 
     With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed.
-    A run continued under a new key (:func:`bidiseg.dem.run.adopt`) replaces its predecessor's checkpoint.
+    A run continued under a new key (:func:`bidiseg.dem.run.adopt`) replaces its predecessor's checkpoint, and a
+    stale copy of that predecessor under ``runs`` is never checkpointed.  The manifest is written after each archive;
+    checkpoints are removed only after the manifest no longer lists them.
     A run without a ``restart.bin`` yet is skipped.  Each archive's SHA-256, size, stage, wall time, number of
     samples and time of saving are recorded in ``dest/MANIFEST.json``.
 
@@ -125,12 +127,15 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     """
     dest = Path(dest or inflight_root())
     dest.mkdir(parents=True, exist_ok=True)
-    man, written = _manifest(dest), []
+    man, written, drops, stale = _manifest(dest), [], [], _superseded(runs)
     for run in sorted(p for p in Path(runs).iterdir() if (p / "state.json").exists()):
+        if run.name in stale:  # a stale copy of a run continued under a new key: never checkpointed again
+            drops.append(run.name)
+            continue
         state = json.loads((run / "state.json").read_text())
         if state.get("stage") == "done":
             if prune:
-                _drop(dest, man, [run.name, *_adopted_from(run)])
+                drops += [run.name, *_adopted_from(run)]
             continue
         if not (run / "restart.bin").exists():
             continue
@@ -143,18 +148,16 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
         man[run.name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "stage": st["stage"],
                          "wall_s": round(st.get("wall", 0.0), 1), "samples": st.get("samples", 0),
                          "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        _write_manifest(dest, man)  # each archive with its hash at once: a save cut short leaves none unlisted
         written.append(dest / f"{run.name}.tar.xz")
-        _drop(dest, man, _adopted_from(run))  # its predecessor's checkpoint (bidiseg.dem.run.adopt): superseded
+        drops += _adopted_from(run)  # its predecessor's checkpoint (bidiseg.dem.run.adopt): superseded
+    # the superseded and finished checkpoints go last: out of the manifest first, then their files
+    for name in drops:
+        man.pop(name, None)
     _write_manifest(dest, man)
+    for name in set(drops) - set(man):
+        (dest / f"{name}.tar.xz").unlink(missing_ok=True)
     return written
-
-
-def _drop(dest: Path, man: dict, names: list[str]) -> None:
-    """Remove these checkpoints (archive and manifest entry), where present."""
-    for name in names:
-        if name in man:
-            (dest / f"{name}.tar.xz").unlink(missing_ok=True)
-            del man[name]
 
 
 def _adopted_from(run: Path) -> list[str]:
@@ -240,8 +243,46 @@ def verify_restart(run: Path) -> None:
             f"else `rm -r {run}` to start the run afresh")
 
 
+def peek(name: str, src: Path | None = None) -> tuple[dict, dict]:
+    """The scene spec and state of the committed checkpoint ``name``, read from its archive without unpacking it.
+
+    Parameters
+    ----------
+    name : str
+        The run directory's name (the checkpoint's).
+    src : Path, optional
+        Where the checkpoints are; default :func:`inflight_root`.
+
+    Returns
+    -------
+    tuple of dict
+        (``scene.json``, ``state.json``) as saved.
+
+    Raises
+    ------
+    CheckpointError
+        If the checkpoint is not in the manifest, its archive is missing, or it does not match its SHA-256.
+    """
+    src = Path(src or inflight_root())
+    entry = _manifest(src).get(name)
+    arc = src / f"{name}.tar.xz"
+    if entry is None or not arc.exists():
+        raise CheckpointError(f"no checkpoint {name} in {src}" if entry is None else f"{arc} is in its manifest but missing")
+    data = arc.read_bytes()
+    if hashlib.sha256(data).hexdigest() != entry["sha256"]:
+        raise CheckpointError(f"{arc} does not match its SHA-256 in {src / 'MANIFEST.json'}")
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
+        return json.load(tar.extractfile("scene.json")), json.load(tar.extractfile("state.json"))
+
+
+def _superseded(runs: Path) -> set[str]:
+    """Names of the runs that a run under ``runs`` continued (:func:`bidiseg.dem.run.adopt`): stale if restored."""
+    return {name for run in Path(runs).iterdir() if run.is_dir() for name in _adopted_from(run)} if Path(runs).is_dir() else set()
+
+
 def restore_all(runs: Path, src: Path | None = None) -> list[Path]:
-    """Restore every checkpoint in ``src`` whose run directory under ``runs`` holds no run yet.
+    """Restore every checkpoint in ``src`` whose run directory under ``runs`` holds no run yet (and that no run
+    there has continued under a new key, :func:`bidiseg.dem.run.adopt`).
 
     Parameters
     ----------
@@ -261,9 +302,9 @@ def restore_all(runs: Path, src: Path | None = None) -> list[Path]:
         If an archive does not match its manifest checksum (see :func:`restore`).
     """
     src = Path(src or inflight_root())
-    out = []
+    out, stale = [], _superseded(runs)
     for name in sorted(_manifest(src)):
         run = Path(runs) / name
-        if not (run / "state.json").exists() and restore(run, src):
+        if name not in stale and not (run / "state.json").exists() and restore(run, src):
             out.append(run)
     return out

@@ -99,27 +99,13 @@ def inflight_status(src: Path | None = None) -> list[dict]:
     list of dict
         As :func:`status`, plus ``saved`` (when the checkpoint was written), in name order.
     """
-    import hashlib
-    import io
-    import tarfile
-
-    from .checkpoint import CheckpointError, inflight_root
+    from .checkpoint import _manifest, inflight_root, peek
 
     src = Path(src or inflight_root())
-    man_path = src / "MANIFEST.json"
-    man = json.loads(man_path.read_text()) if man_path.exists() else {}
     rows = []
-    for name, entry in sorted(man.items()):
-        arc = src / f"{name}.tar.xz"
-        if not arc.exists():
-            raise CheckpointError(f"{arc} is in {man_path} but missing")
-        data = arc.read_bytes()
-        if hashlib.sha256(data).hexdigest() != entry["sha256"]:
-            raise CheckpointError(f"{src / name}.tar.xz does not match its SHA-256 in {man_path}")
-        with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
-            sc = Scene.from_spec(json.load(tar.extractfile("scene.json")))
-            st = json.load(tar.extractfile("state.json"))
-        rows.append(run_status(name, sc, st) | {"saved": entry.get("saved")})
+    for name, entry in sorted(_manifest(src).items()):
+        spec, st = peek(name, src)
+        rows.append(run_status(name, Scene.from_spec(spec), st) | {"saved": entry.get("saved")})
     return rows
 
 
@@ -232,6 +218,11 @@ def _without_t_max(spec: dict) -> dict:
     return {**spec, "steady": {k: v for k, v in spec["steady"].items() if k != "t_max"}}
 
 
+def _continues(old: dict, new: dict) -> bool:
+    """Whether the run of spec ``old`` is, so far, the run of spec ``new``: they differ only by a smaller t_max."""
+    return _without_t_max(old) == _without_t_max(new) and old["steady"]["t_max"] < new["steady"]["t_max"]
+
+
 def _bound_reached(st: dict) -> bool:
     """Whether a run's trajectory already depends on its t_max: it left the flow (or shear) stage by reaching it.
     A chute that went on to sample because it was steady (``steady_at`` set) has not."""
@@ -239,15 +230,60 @@ def _bound_reached(st: dict) -> bool:
 
 
 def _worker_running(d: Path) -> bool:
-    """Whether a worker process is running in ``d`` (Linux: its command line names the directory)."""
-    needle = str(d).encode()
+    """Whether a worker process is running in ``d``, for workers started before they held :mod:`.lock` (Linux:
+    a command line naming the directory, as given or resolved)."""
+    needles = {str(d).encode(), str(Path(d).resolve()).encode()}
     for cmd in Path("/proc").glob("[0-9]*/cmdline"):
         try:
-            if b"bidiseg.dem.worker" in (blob := cmd.read_bytes()) and needle in blob:
-                return True
+            blob = cmd.read_bytes()
         except OSError:
             continue
+        if b"bidiseg.dem.worker" in blob and any(n in blob for n in needles):
+            return True
     return False
+
+
+def _candidates(scene: Scene, root: Path, inflight: Path) -> list[tuple[str, dict, dict, bool]]:
+    """(name, spec, state, on disk) of every run of ``scene``'s name and tier under ``root`` or committed in
+    ``inflight`` that it continues (:func:`_continues`, bound not reached); each directory's name must be its own
+    spec's key.  A checkpoint is read without unpacking it; one that cannot be read is reported, not skipped."""
+    from .checkpoint import CheckpointError, _manifest, peek
+
+    prefix, out, unreadable = f"{scene.name}-{scene.tier}-", [], []
+    on_disk = {p.name for p in Path(root).glob(prefix + "*") if (p / "scene.json").exists() and (p / "state.json").exists()}
+    names = on_disk | {n for n in _manifest(inflight) if n.startswith(prefix)}
+    for name in sorted(names - {run_dir(scene, root).name}):
+        if name in on_disk:
+            spec = json.loads((Path(root) / name / "scene.json").read_text())
+            st = json.loads((Path(root) / name / "state.json").read_text())
+        else:
+            try:
+                spec, st = peek(name, inflight)
+            except (CheckpointError, OSError, KeyError, ValueError) as err:
+                unreadable.append(f"{name}: {err}")
+                continue
+        if name == prefix + Scene.from_spec(spec).key() and _continues(spec, scene.spec()) and not _bound_reached(st):
+            out.append((name, spec, st, name in on_disk))
+    if not out and unreadable:
+        raise CheckpointError(f"{scene.name}: cannot tell whether these checkpoints continue it: {'; '.join(unreadable)}")
+    return out
+
+
+def _record_adoption(d: Path, old_name: str, old: dict, st: dict, spec: dict) -> None:
+    """Write the new spec and the ``adopted`` record into the moved run directory (atomic writes; idempotent)."""
+    import datetime
+
+    prov_p = d / "provenance.json"
+    prov = json.loads(prov_p.read_text()) if prov_p.exists() else {"launches": []}
+    if not any(a.get("from") == old_name for a in prov.get("adopted", [])):
+        prov.setdefault("adopted", []).append({
+            "from": old_name, "t": st["history"][-1][0] if st.get("history") else None, "stage": st.get("stage"),
+            "t_max_from": old["steady"]["t_max"], "t_max_to": spec["steady"]["t_max"],
+            "when": datetime.datetime.now(datetime.UTC).isoformat()})
+    for path, text in ((prov_p, json.dumps(prov, indent=1)), (d / "scene.json", json.dumps(spec, indent=1, sort_keys=True))):
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
 
 
 def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None:
@@ -256,9 +292,10 @@ def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None
     Raising a run's bound changes its key but not its trajectory: the deck is the same (t_max enters no LAMMPS
     command) and the worker decides when to stop only when the bound is reached.  So a run of the old key that has
     not reached its bound (still settling or flowing, or gone on to sample because it was steady) is the new
-    scene's run so far.  It is moved (one rename) to the new run directory, its ``scene.json`` rewritten, and the
-    adoption recorded in its ``provenance.json`` (``adopted``: the old directory, the time reached, both bounds).
-    A predecessor found only as a committed checkpoint (data/inflight) is restored first.
+    scene's run so far.  Under its lock (:mod:`.lock`), it is first renamed to the new run directory, then its
+    ``scene.json`` is rewritten and the adoption recorded in its ``provenance.json`` (``adopted``: the old directory,
+    the time reached, both bounds); an adoption interrupted between the two is finished by the next call.  A
+    predecessor found only as a committed checkpoint (data/inflight) is restored first.
 
     Parameters
     ----------
@@ -277,46 +314,45 @@ def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None
     Raises
     ------
     RuntimeError
-        If a worker is still running in the predecessor, or more than one predecessor qualifies.
+        If a worker is running in the predecessor, more than one predecessor qualifies, or the new run directory
+        already holds files.
+    bidiseg.dem.checkpoint.CheckpointError
+        If no predecessor qualifies but a checkpoint of the scene's name could not be read.
     """
-    import datetime
-
-    from .checkpoint import _manifest, inflight_root, restore
+    from .checkpoint import inflight_root, restore
+    from .lock import hold
 
     root, d, spec = Path(root), run_dir(scene, root), scene.spec()
-    prefix = f"{scene.name}-{scene.tier}-"
-    names = {p.name for p in root.glob(prefix + "*") if (p / "scene.json").exists()}
+    if (d / "scene.json").exists():  # an adoption interrupted after its rename: finish it
+        old = json.loads((d / "scene.json").read_text())
+        if not _continues(old, spec):
+            return None
+        st = json.loads((d / "state.json").read_text()) if (d / "state.json").exists() else {}
+        _record_adoption(d, f"{scene.name}-{scene.tier}-{Scene.from_spec(old).key()}", old, st, spec)
+        return d
     inflight = Path(inflight or inflight_root())
-    names |= {n for n in _manifest(inflight) if n.startswith(prefix)}
-    found = []
-    for name in sorted(names - {d.name}):
-        old = root / name
-        if not (old / "scene.json").exists() and not restore(old, inflight):
-            continue
-        o = json.loads((old / "scene.json").read_text())
-        st = json.loads((old / "state.json").read_text()) if (old / "state.json").exists() else {}
-        if (_without_t_max(o) == _without_t_max(spec) and o["steady"]["t_max"] < spec["steady"]["t_max"]
-                and not _bound_reached(st)):
-            found.append((old, o, st))
+    found = _candidates(scene, root, inflight)
     if not found:
         return None
     if len(found) > 1:
-        raise RuntimeError(f"{scene.name}: more than one run to continue ({', '.join(str(f[0]) for f in found)}): "
+        raise RuntimeError(f"{scene.name}: more than one run to continue ({', '.join(f[0] for f in found)}): "
                            "remove all but one")
-    old, o, st = found[0]
-    if _worker_running(old):
-        raise RuntimeError(f"{old}: a worker is running in it; stop it before continuing it as {d.name}")
-    prov_p = old / "provenance.json"
-    prov = json.loads(prov_p.read_text()) if prov_p.exists() else {"launches": []}
-    t = st["history"][-1][0] if st.get("history") else None
-    prov.setdefault("adopted", []).append({
-        "from": old.name, "t": t, "stage": st.get("stage"), "t_max_from": o["steady"]["t_max"],
-        "t_max_to": spec["steady"]["t_max"], "when": datetime.datetime.now(datetime.UTC).isoformat()})
-    for path, text in ((prov_p, json.dumps(prov, indent=1)), (old / "scene.json", json.dumps(spec, indent=1, sort_keys=True))):
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
-    old.replace(d)
+    name, old, st, on_disk = found[0]
+    src = root / name
+    if not on_disk:
+        restore(src, inflight)
+    if d.exists() and any(d.iterdir()):
+        raise RuntimeError(f"{d} already holds files; remove it to continue {src} there")
+    if _worker_running(src):
+        raise RuntimeError(f"{src}: a worker is running in it; stop it before continuing it as {d.name}")
+    lock = hold(src)  # RunLockedError (a RuntimeError) if a worker holds it
+    try:
+        if d.exists():
+            d.rmdir()
+        src.replace(d)
+    finally:
+        lock.close()
+    _record_adoption(d, name, old, st, spec)
     return d
 
 
@@ -382,6 +418,8 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
         # a checkpoint committed by an earlier session (data/inflight), else a run of the same scene with a smaller
         # t_max that has not reached it (the same trajectory: adopt)
         restore(d) or adopt(scene, root)
+    elif (d / "scene.json").exists() and json.loads((d / "scene.json").read_text()) != scene.spec():
+        adopt(scene, root)  # finishes an adoption interrupted after its rename; anything else is refused below
     d.mkdir(parents=True, exist_ok=True)
     spec = scene.spec()
     sj = d / "scene.json"

@@ -55,6 +55,10 @@ class Worker:
         self.lmp = lammps(cmdargs=args)
         self.rank = int(self.lmp.extract_setting("world_rank"))
         self.nprocs = int(self.lmp.extract_setting("world_size"))
+        if self.rank == 0:  # one worker per run directory, held until this process ends (bidiseg.dem.lock)
+            from .lock import hold
+
+            self._lock = hold(run_dir)
         self.threads = threads
         (run_dir / "dumps").mkdir(exist_ok=True)
         self.state_path = run_dir / "state.json"
