@@ -44,6 +44,28 @@ def test_rate_test_passes_a_stationary_run_and_rejects_a_drifting_one():
     assert not steadiness.rate_test(samples(drift=0.1), t, flat).steady
 
 
+def test_an_accelerating_flow_with_a_steady_phi_s_is_not_steady():
+    """The flow-stage detector's null: a flow accelerating at a constant 0.015 (g d^s)^(1/2) per time unit passes
+    its 3 %-per-200-units test once u > 100; the rate test rejects it through the samples' mean velocity."""
+    t = np.arange(10) * 100.0
+    com = 20 + 0.3 * rng.standard_normal(10)
+    steady_u = 100 + 0.5 * rng.standard_normal(10)
+    accelerating = steady_u + 0.015 * t  # 13.5 over the window
+    assert steadiness.rate_test(samples(), t, com, u_mean=steady_u).steady
+    r = steadiness.rate_test(samples(), t, com, u_mean=accelerating)
+    assert not r.steady and r.u_drift == pytest.approx(0.135 / 1.07, abs=0.02)
+    # velocities not stored: judged as before, and the drift is NaN
+    legacy = steadiness.rate_test(samples(), t, com, u_mean=np.full(10, np.nan))
+    assert legacy.steady and np.isnan(legacy.u_drift)
+    cert = steadiness.certificate({"small_on_top": (samples(), t, com, accelerating),
+                                   "large_on_top": (samples(), t, com, steady_u)})
+    assert not cert["certified"] and not cert["rate_tests"]["small_on_top"]["steady"]
+    assert cert["rate_tests"]["large_on_top"]["steady"]
+    passed = [steadiness.rate_test(samples(), t, com, u_mean=100 + 0.5 * rng.standard_normal(10)).steady
+              for _ in range(200)]
+    assert np.mean(passed) > 0.95  # and stationary velocities rarely fail
+
+
 def test_certificate_needs_two_starts_that_agree():
     t = np.arange(10) * 100.0
     com = 20 + 0.3 * rng.standard_normal(10)

@@ -305,8 +305,10 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: of §2.1, the initial_condition dimension and steady_certificate (products.two_sided_series).
 #: profiles 4 and tcrun 2: the base slip from the grains at the base top (products.flow_quality), the coarse-grained
 #: one kept as slip_cg.
+#: profiles 5: each sample's mass-weighted mean down-slope velocity (u_mean), and the rate test's velocity drift
+#: (bidiseg.steadiness.rate_test) in the steady gate and certificate.
 #: fits 1: store_fits of 2026-12-16 (stored in <tier>/fits.json, checked against its series' hash, not registered).
-PRODUCER_VERSIONS: dict[str, int] = {"profiles": 4, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 5, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
                                      "field2d": 1, "fits": 1, "tcrun": 2}
 
 

@@ -4,7 +4,10 @@ A run's steady window holds ``n`` sampled profiles phi^s_k(z) and the large grai
 z_l(t).  It passes the **segregation-rate test** (:func:`rate_test`) when, over that window,
 
 * the drift of z_l (least-squares slope x window length) is inside its two-sided 99 % Student-t interval around
-  zero (so a gate over 9 stationary runs rejects one of them by chance about 9 % of the time), and
+  zero (so a gate over 9 stationary runs rejects one of them by chance about 9 % of the time),
+* where the samples' mean down-slope velocity u_k is stored, its drift is inside the same interval (a flow still
+  accelerating is not steady, whatever its phi^s does: the flow-stage detector's relative tolerance, 3 % per
+  window, passes a uniformly accelerating flow once it is fast enough), and
 * the first and second halves of the sampled profiles agree within their sampling noise (:func:`agreement`).
 
 Two runs (the two initial conditions of §2.1, or two contact times) **agree** when
@@ -122,12 +125,19 @@ class RateTest:
         The first against the second half of the sampled profiles.
     steady : bool
         Whether the run passes.
+    u_drift : float
+        Least-squares change of the samples' mean down-slope velocity over the window, as a fraction of its mean
+        (NaN when the samples' velocities are not stored).
+    u_noise : float
+        Its standard error.
     """
 
     com_drift: float  # least-squares change of the large grains' centre of mass over the window, d^s
     com_noise: float  # its standard error (least-squares residuals)
     halves: Agreement  # first against second half of the sampled profiles
     steady: bool
+    u_drift: float = float("nan")  # least-squares change of the mean velocity over the window / its mean
+    u_noise: float = float("nan")
 
 
 def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
@@ -160,9 +170,11 @@ def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
     return slope * T, se * T, float(stats.t.ppf(0.995, len(t) - 2))
 
 
-def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA) -> RateTest:
-    """Segregation-rate test of one run: the centre-of-mass drift within its 99 % interval of zero, and the first
-    and second halves of the sampled profiles agreeing within ``k`` standard errors.
+def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA,
+              u_mean: np.ndarray | None = None) -> RateTest:
+    """Segregation-rate test of one run: the centre-of-mass drift (and, given ``u_mean``, the mean velocity's)
+    within its 99 % interval of zero, and the first and second halves of the sampled profiles agreeing within
+    ``k`` standard errors.
 
     Parameters
     ----------
@@ -172,6 +184,8 @@ def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: floa
         Times and large-grain centre-of-mass heights.
     k : float
         Standard errors that count as within the noise.
+    u_mean : ndarray, optional
+        Each sample's mass-weighted mean down-slope velocity (at ``t_com``); all NaN counts as not stored.
 
     Returns
     -------
@@ -184,18 +198,25 @@ def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: floa
     half = s.shape[0] // 2
     halves = agreement(s[:half], s[half:], k)
     drift, noise, crit = com_drift(t_com, z_com)
-    return RateTest(drift, noise, halves, bool(abs(drift) <= crit * noise and halves.agree))
+    ok = abs(drift) <= crit * noise and halves.agree
+    u_drift = u_noise = float("nan")
+    if u_mean is not None and np.all(np.isfinite(u := np.asarray(u_mean, float))):
+        du, du_noise, _ = com_drift(t_com, u)
+        scale = abs(float(np.mean(u))) or 1.0
+        u_drift, u_noise = du / scale, du_noise / scale
+        ok = ok and abs(du) <= crit * du_noise
+    return RateTest(drift, noise, halves, bool(ok), u_drift, u_noise)
 
 
 def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: float = K_SIGMA) -> dict:
     """The steady certificate of one phibar from its runs by initial condition:
-    ``{ic: (samples, t_com, z_com)}``.  Certified when every run passes :func:`rate_test` and (with two
+    ``{ic: (samples, t_com, z_com[, u_mean])}``.  Certified when every run passes :func:`rate_test` and (with two
     initial conditions) their time averages agree (:func:`agreement`).
 
     Parameters
     ----------
     runs : dict
-        Initial condition -> (samples, t_com, z_com).
+        Initial condition -> (samples, t_com, z_com) or (samples, t_com, z_com, u_mean).
     k : float
         Standard errors that count as within the noise.
 
@@ -206,7 +227,7 @@ def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: f
     """
     if not runs:
         raise ValueError("no runs to certify")
-    tests = {ic: rate_test(*r, k=k) for ic, r in runs.items()}
+    tests = {ic: rate_test(*r[:3], k=k, u_mean=r[3] if len(r) > 3 else None) for ic, r in runs.items()}
     out: dict = {"initial_conditions": sorted(runs), "k_sigma": k,
                  "rate_tests": {ic: _json(asdict(rt)) for ic, rt in tests.items()}}
     ok = all(rt.steady for rt in tests.values())
@@ -262,13 +283,16 @@ def series_gate(ds, phibar: float) -> tuple[bool, str]:
         return False, "no per-sample data for this run (archived before they were kept)"
     t, zc = ds.t_sample.sel(phibar=phibar).values[keep], ds.z_com.sel(phibar=phibar).values[keep]
     try:
-        rt = rate_test(s[keep], t, zc)
+        u = ds.u_mean.sel(phibar=phibar).values[keep] if "u_mean" in ds.data_vars else None
+        rt = rate_test(s[keep], t, zc, u_mean=u)
     except ValueError as err:
         return False, f"rate test not possible: {err}"
     if rt.steady:
         return True, "steady"
     return False, (f"not steady: large-grain centre of mass drifts {rt.com_drift:+.2f} +- {rt.com_noise:.2f} d^s over "
-                   f"the samples, halves differ by chi = {rt.halves.chi:.1f}")
+                   f"the samples, halves differ by chi = {rt.halves.chi:.1f}"
+                   + ("" if np.isnan(rt.u_drift) else f", mean velocity drifts {100 * rt.u_drift:+.1f} +- "
+                                                      f"{100 * rt.u_noise:.1f} %"))
 
 
 def certificate_rows(ds) -> list[dict]:
@@ -284,7 +308,8 @@ def certificate_rows(ds) -> list[dict]:
     -------
     list of dict
         ``phibar``, ``start``, ``h``, ``bulk_Phi``, ``slip``, ``slip_cg``, ``n_large``, ``rate_test`` (passed / failed / not run),
-        ``com_drift`` (d^s over the samples), ``certified``, ``max_abs_delta_phi_s``, ``noise``, ``chi``.
+        ``com_drift`` (d^s over the samples), ``u_drift_%`` (the mean velocity's change over the samples, % of
+        it), ``certified``, ``max_abs_delta_phi_s``, ``noise``, ``chi``.
     """
     import json
 
@@ -303,6 +328,7 @@ def certificate_rows(ds) -> list[dict]:
                          "n_large": float(one.n_large_ic),
                          "rate_test": "not run" if rt is None else ("passed" if rt["steady"] else "failed"),
                          "com_drift": np.nan if rt is None else rt["com_drift"],
+                         "u_drift_%": np.nan if rt is None else 100 * rt.get("u_drift", np.nan),
                          "certified": bool(cert.get("certified", False)),
                          "max_abs_delta_phi_s": cert.get("max_abs_delta_phi_s", np.nan),
                          "noise": cert.get("noise", np.nan), "chi": cert.get("chi", np.nan)})

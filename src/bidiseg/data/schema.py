@@ -32,6 +32,7 @@ SCHEMAS: dict[str, dict] = {
         "optional": {
             "phi_s_samples": (("phibar", "sample", "z"), ONE, "phi^s of each sampled snapshot, before time-averaging"),
             "z_com": (("phibar", "sample"), LENGTH, "centre of mass of the large grains in each sample, above the base"),
+            "u_mean": (("phibar", "sample"), VELOCITY, "mass-weighted mean down-slope velocity in each sample (v5 on)"),
             "t_sample": (("phibar", "sample"), TIME, "time of each sample since the flow started"),
             "bulk_Phi": (("phibar",), ONE, "bulk solids fraction: median Phi over h/4 < z < 3h/4"),
             "slip": (("phibar",), ONE, "base slip u(0) / u(0.95 h), u(0) of the grains at the base top (v4 on)"),

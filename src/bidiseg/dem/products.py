@@ -161,10 +161,11 @@ def _profiles_of(run: dict, c: float | None) -> dict:
     Lx, Ly = run["Lxy"]
     zmax = float(dumps[0]["z"].max()) - z_base + 3 * c + 2 * R
     z = np.arange(0.0, zmax, DZ)
-    profs, us, t, z_com = [], [], [], []
+    profs, us, t, z_com, u_mean = [], [], [], [], []
     base_mom, base_mass = 0.0, 0.0  # mass-weighted down-slope velocity of the grains at the base top
     for d, (zi, diam, sp) in zip(dumps, run["grains"]):
         profs.append(coarse.profile_1d(zi, diam, sp, Lx, Ly, z, c))
+        u_mean.append(float(np.sum(diam**3 * d["vx"]) / np.sum(diam**3)) if "vx" in d else np.nan)
         if "vx" in d:
             us.append(coarse.velocity_1d(zi, diam, d["vx"], Lx, Ly, z, c))
             at_base = np.abs(zi) <= BASE_LAYER / 2
@@ -175,8 +176,8 @@ def _profiles_of(run: dict, c: float | None) -> dict:
         z_com.append(float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan)
         t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.time_origin())
     return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
-            "scene": scene, "state": run["state"], "base_top": z_base, "n_large": int(np.sum(_large(dumps[0]))),
-            "u_base": base_mom / base_mass if base_mass > 0 else float("nan")}
+            "u_mean": np.array(u_mean), "scene": scene, "state": run["state"], "base_top": z_base,
+            "n_large": int(np.sum(_large(dumps[0]))), "u_base": base_mom / base_mass if base_mass > 0 else float("nan")}
 
 
 #: the worker's flow-stage record, per chunk, as series variables over ``step``
@@ -288,8 +289,8 @@ def _chute_profile(run: dict, c: float | None) -> xr.Dataset:
     return xr.Dataset(
         {"phi_s": ("z", phi_s), "Phi": ("z", avg.Phi), "u": ("z", u), "h": h,
          "phi_s_samples": (("sample", "z"), per_sample), "z_com": ("sample", sp["z_com"]),
-         "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"], "slip": q["slip"], "slip_cg": q["slip_cg"],
-         "n_large": sp["n_large"]}
+         "u_mean": ("sample", sp["u_mean"]), "t_sample": ("sample", sp["t"]), "bulk_Phi": q["bulk_Phi"],
+         "slip": q["slip"], "slip_cg": q["slip_cg"], "n_large": sp["n_large"]}
         | {k: ("step", v) for k, v in hist.items()},
         coords={"z": z},
         attrs={"base_top": sp["base_top"], "c": c, "n_samples": len(profs), "steady_at": state.get("steady_at"),
@@ -316,7 +317,7 @@ def tc_run(run_dir: Path) -> xr.Dataset:
     ds = chute_profile(Path(run_dir))
     for k in ("h", "bulk_Phi", "slip", "slip_cg", "n_large"):
         ds.attrs[k] = float(ds[k])
-    ds = ds.drop_vars(["h", "bulk_Phi", "slip", "slip_cg", "n_large"])
+    ds = ds.drop_vars(["h", "bulk_Phi", "slip", "slip_cg", "n_large", "u_mean"])  # tcrun v2 as archived
     ds.attrs["steady_detected_at"] = json.dumps(ds.attrs.pop("steady_at"))  # null: a fixed window, no detector
     return ds.assign_attrs(_provenance(scene, last_launch(prov)) | {
         "R": scene.particles.R, "theta": scene.flow.theta, "phibar": scene.particles.phibar,
@@ -357,7 +358,7 @@ INITIAL_CONDITIONS = ("small_on_top", "large_on_top")
 #: per-run variables of a series, kept per start as ``<name>_ic`` in a two-sided series
 PER_START_VARS = ("phi_s", "h", "bulk_Phi", "slip", "slip_cg", "n_large")
 #: per-sample variables, which gain an ``initial_condition`` dimension after phibar in a two-sided series
-PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "t_sample")
+PER_SAMPLE_VARS = ("phi_s_samples", "z_com", "u_mean", "t_sample")
 
 
 def runs_in(ds: xr.Dataset) -> set[tuple[float, str]]:
@@ -460,7 +461,8 @@ def two_sided_series(run_dirs: list[Path], c: float | None = None) -> xr.Dataset
             s = data["phi_s_samples"][1][k, j]
             keep = np.any(np.isfinite(s), axis=1)
             if keep.any():
-                runs[ic] = (s[keep], data["t_sample"][1][k, j][keep], data["z_com"][1][k, j][keep])
+                runs[ic] = (s[keep], data["t_sample"][1][k, j][keep], data["z_com"][1][k, j][keep],
+                            data["u_mean"][1][k, j][keep])
         try:
             cert[f"{pb:g}"] = steadiness.certificate(runs)
         except ValueError as err:
@@ -543,6 +545,7 @@ def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c:
          "u": (("phibar", "z"), stack("u")), "h": ("phibar", per_run("h")),
          "phi_s_samples": (("phibar", "sample", "z"), stack_samples("phi_s_samples")),
          "z_com": (("phibar", "sample"), stack_samples("z_com")),
+         "u_mean": (("phibar", "sample"), stack_samples("u_mean")),
          "t_sample": (("phibar", "sample"), stack_samples("t_sample")),
          "bulk_Phi": ("phibar", per_run("bulk_Phi")), "slip": ("phibar", per_run("slip")),
          "slip_cg": ("phibar", per_run("slip_cg")), "n_large": ("phibar", per_run("n_large"))}
