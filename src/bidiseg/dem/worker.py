@@ -209,14 +209,20 @@ class Worker:
         return bool(test and test["steady"])
 
     def run(self) -> None:
-        """Start or resume, let the flow run its stages to ``done``, record the ranks and threads."""
-        fresh = self.start()
-        if self.state["stage"] != "done":
-            self.scene.flow.run(self, fresh)
-        if self.rank == 0:
-            self.state["ranks"], self.state["threads"] = self.nprocs, self.threads
-            _atomic_json(self.state_path, self.state)
-        self.lmp.close()
+        """Start or resume, let the flow run its stages to ``done``, record the ranks and threads; the run
+        directory's lock is released however this ends."""
+        try:
+            fresh = self.start()
+            if self.state["stage"] != "done":
+                self.scene.flow.run(self, fresh)
+            if self.rank == 0:
+                self.state["ranks"], self.state["threads"] = self.nprocs, self.threads
+                _atomic_json(self.state_path, self.state)
+            self.lmp.close()
+        finally:
+            if getattr(self, "_lock", None) is not None:
+                self._lock.close()
+                self._lock = None
 
 
 def main(argv: list[str] | None = None) -> None:
