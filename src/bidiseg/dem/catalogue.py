@@ -23,10 +23,11 @@ __all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES"
            "claim_deviation"]
 
 #: the longest flow stage (t_max, (d^s/g)^(1/2)) of a deep or paper run at R < 4 (R >= 4: 6000).  Raised from 6000
-#: on 2026-12-16 (session 8) by measurement: the deep R = 3, phibar = 0.5 small-on-top run's large-grain centre of
-#: mass approaches its plateau with tau ~ 3400 (an exponential fit to t = 120-3080; R = 6, phibar = 0.5: tau ~ 600),
-#: so the steady test (<= 0.05 d^l per 200-unit window) passes near t ~ 10^4, and the transient model with Table 1
-#: puts phibar = 0.9 later still.  The running run continues under the new key (:func:`bidiseg.dem.run.adopt`).
+#: on 2026-12-16 (session 8): the deep R = 3, phibar = 0.5 small-on-top run's large-grain centre of mass approached
+#: its plateau with tau ~ 3400 (an exponential fit to t = 120-3080; R = 6, phibar = 0.5: tau ~ 600), which put the
+#: steady test (<= 0.05 d^l per 200-unit window) near t ~ 10^4, and the transient model with Table 1 puts phibar =
+#: 0.9 later than 0.5.  (That run then passed the test at t = 4520, its centre of mass level from t ~ 4000.)  The
+#: running run continued under the new key (:func:`bidiseg.dem.run.adopt`).
 R3_T_MAX = 20000.0
 
 #: chute parameters per tier: box (in d^l) and, where a pair, steady detection for R < 4 and R >= 4, mass per area,
@@ -53,7 +54,7 @@ TIERS: dict[str, dict] = {
     # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off: the convergence pair (2026-12-16)
     # found it NOT converged against 0.02 (bulk Phi 0.693 vs 0.678, phi^s rms 0.09, chi 6.4 at equal times in the
     # transient; against the seed twin TC_PAIR_SEED_TWIN, the null, the phi^s change is 4.6x the run-to-run spread,
-    # bulk Phi's 0.7x), and 0.02 doubles the priority set (~330 core-hours against ~165, at DEEP_THROUGHPUT and the
+    # bulk Phi's 0.7x), and 0.02 doubles the priority set (~235 core-hours against ~117, at DEEP_THROUGHPUT and the
     # measured flow times; book: What DEM accuracy costs)
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
