@@ -16,7 +16,8 @@ from dataclasses import replace
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
-__all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
+__all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
+           "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
            "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
            "TC_PAIR_SEED_TWIN", "tc_pair",
            "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
@@ -67,6 +68,10 @@ TIERS: dict[str, dict] = {
 #: every 2-4 steps in this fast, 100 d^s deep flow); chute_R6_phi0.5_th25 at t = 800-880 with the deep skin of 0.6
 #: (dem.deck.NEIGHBOR_SKIN, 2026-12-16): 1.47 and 1.53 M per 40-time-unit chunk, 1.15 M before it.
 DEEP_THROUGHPUT = 1.4e6
+
+#: flow time before the samples of a deep priority run, per size ratio, as measured (session 8): the small-on-top
+#: phibar = 0.5 runs passed the steady detector at t = 1560 (R = 6) and 4520 (R = 3); for cost estimates only
+DEEP_FLOW_TIME = {3: 5000.0, 6: 2000.0}
 
 #: the deep tier's priority runs (issue 13): either side of phi_n at both size ratios, each from both starts
 DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
