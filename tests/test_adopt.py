@@ -98,16 +98,20 @@ def test_a_run_with_a_live_worker_is_not_moved(tmp_path):
 
 
 def test_every_rekeyed_scene_is_a_continuation_of_its_frozen_key():
-    """A frozen key may change only by raising t_max (tests/data/scene_rekeys.json): the old key is recomputed from
-    the scene now with the old bound, so the archived or running run of that key is adopted, never orphaned."""
+    """A frozen key may change only by raising t_max and/or turning resampling on (tests/data/scene_rekeys.json): the
+    old key is recomputed from the scene now with the old detector, and the old spec is one adopt continues, so the
+    archived or running run of that key is adopted, never orphaned."""
+    from bidiseg.dem.run import _continues
+
     frozen = json.loads((Path(__file__).parent / "data" / "scene_keys.json").read_text())
     for tier, rekeyed in json.loads(REKEYS.read_text())["rekeys"].items():
         cat = catalogue.catalogue(tier)
         for name, r in rekeyed.items():
             sc = cat[name]
             assert sc.key() == r["to"] and frozen[tier][name] == r["from"], (tier, name)
-            assert replace(sc, steady=replace(sc.steady, t_max=r["t_max_from"])).key() == r["from"], (tier, name)
-            assert sc.steady.t_max > r["t_max_from"], (tier, name)
+            assert set(r["steady_from"]) <= {"t_max", "resample"}, (tier, name)
+            was = replace(sc, steady=replace(sc.steady, **r["steady_from"]))
+            assert was.key() == r["from"] and _continues(was.spec(), sc.spec()), (tier, name)
 
 
 def test_a_run_whose_worker_holds_its_lock_is_not_moved(tmp_path):

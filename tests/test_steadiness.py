@@ -61,9 +61,29 @@ def test_an_accelerating_flow_with_a_steady_phi_s_is_not_steady():
                                    "large_on_top": (samples(), t, com, steady_u)})
     assert not cert["certified"] and not cert["rate_tests"]["small_on_top"]["steady"]
     assert cert["rate_tests"]["large_on_top"]["steady"]
-    passed = [steadiness.rate_test(samples(), t, com, u_mean=100 + 0.5 * rng.standard_normal(10)).steady
+    passed = [steadiness.rate_test(samples(), t, com, u_mean=100 + 0.27 * rng.standard_normal(10)).steady
               for _ in range(200)]
-    assert np.mean(passed) > 0.95  # and stationary velocities rarely fail
+    assert np.mean(passed) > 0.95  # stationary velocities with the deep runs' sample noise (0.13-0.27 %) rarely fail
+
+
+def test_the_velocity_test_bounds_the_drift_not_its_significance():
+    """Equivalence, not significance (steadiness.U_DRIFT_TOL): a precisely measured flow drifting 0.5 % over the
+    window passes (a significance test rejects it: the drift is 20 of its errors); one too noisy to bound its drift
+    fails although it is stationary; the deep R = 6, phibar = 0.5 run's measured samples (session 9: 84.03-87.74 at
+    t = 1600-2080, +0.75 per 100 time units) fail."""
+    t = np.arange(10) * 100.0
+    precise = 100 + 0.0005 * t + 0.01 * rng.standard_normal(10)
+    du, se, ok = steadiness.velocity_drift(t, precise)
+    assert ok and abs(du) > 10 * se
+    noisy = 100 + 3.0 * rng.standard_normal(10)  # 3 % noise: the drift's 99 % error is ~10 %
+    assert not steadiness.velocity_drift(t, noisy)[2]
+    t6 = np.array([1600.0, 1680.0, 1800.0, 1880.0, 2000.0, 2080.0])
+    u6 = np.array([84.03, 84.69, 85.61, 86.24, 86.89, 87.74])
+    du6, _, ok6 = steadiness.velocity_drift(t6, u6)
+    assert not ok6 and du6 == pytest.approx(0.041, abs=0.003)
+    flat = 20 + 0.3 * rng.standard_normal(10)
+    assert steadiness.drift_test(t, flat, precise)["steady"] and not steadiness.drift_test(t, flat, noisy)["steady"]
+    assert not steadiness.drift_test(t, flat + 0.01 * t, precise)["steady"]
 
 
 def test_certificate_needs_two_starts_that_agree():

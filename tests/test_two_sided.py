@@ -28,7 +28,8 @@ def _dump(path, step, z, d, typ, vx):
 def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR, u_of=None):
     """A finished deep-tier run at R = 3, phibar = 0.5 with N_SAMPLES synthetic snapshots: small and large grains
     uniformly mixed over 0-60 d^s, the large ones lifted by ``large_lift`` d^s and drifting by ``drift`` d^s per
-    sample; down-slope velocity 0.5 z, or ``u_of(height above the base top)``."""
+    sample; down-slope velocity ~0.5 z scaled to a mean of 15.5 in every sample, or ``u_of(height above the base
+    top)``."""
     sc = catalogue.chute(R, phibar, 25, "deep", initial_condition=ic)
     d = run_dir(sc, root)
     (d / "dumps").mkdir(parents=True)
@@ -50,6 +51,8 @@ def _fake_run(root, ic, large_lift=0.0, drift=0.0, seed=0, phibar=PHIBAR, u_of=N
         typ = np.concatenate([np.ones(n_s), np.full(n_l, 2)])
         step = int((sc.flow.settle_time + 600 + 100 * k) / sc.contact.dt)
         vx = z * 0.5 if u_of is None else u_of(z - 1.0)  # the base top is at z = 1 (base grains at 0.5, d = 1)
+        if u_of is None:  # a steady flow: the same mass-weighted mean velocity in every sample (15.5)
+            vx *= 15.5 / (np.sum(diam**3 * vx) / np.sum(diam**3))
         _dump(d / "dumps" / f"sample_{k:03d}.txt", step, z, diam, typ, vx)
     return d
 

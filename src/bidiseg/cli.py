@@ -140,6 +140,11 @@ def _status(a: argparse.Namespace) -> int:
         if test is not None:
             steady += (f"; steady test: velocity {100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), "
                        f"large COM {test['dcom_dl']:.2f} d^l (<= {test['com']:g})")
+        win = r.get("sample_window")
+        if win is not None:
+            steady += (f"; samples {win['first']}-{r['samples'] - 1}: mean u drifts {100 * win['u_drift']:+.1f} %, large "
+                       f"COM {win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s"
+                       + (": level" if win["steady"] else (": at the bound" if win["bound"] else ": sampling on")))
         print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
               f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{_time_left(r)}")
     print(f"{len(rows)} run(s) under {where}")

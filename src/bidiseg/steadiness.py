@@ -5,9 +5,11 @@ z_l(t).  It passes the **segregation-rate test** (:func:`rate_test`) when, over 
 
 * the drift of z_l (least-squares slope x window length) is inside its two-sided 99 % Student-t interval around
   zero (so a gate over 9 stationary runs rejects one of them by chance about 9 % of the time),
-* where the samples' mean down-slope velocity u_k is stored, its drift is inside the same interval (a flow still
-  accelerating is not steady, whatever its phi^s does: the flow-stage detector's relative tolerance, 3 % per
-  window, passes a uniformly accelerating flow once it is fast enough), and
+* where the samples' mean down-slope velocity u_k is stored, its drift is small: |drift| + t_99 se <= U_DRIFT_TOL
+  of the mean velocity (:func:`velocity_drift`, an equivalence test: a flow still accelerating is not steady,
+  whatever its phi^s does, while a flow whose velocity is known precisely is not failed for a drift too small to
+  matter; the flow-stage detector's relative tolerance, 3 % per window, passes a uniformly accelerating flow once
+  it is fast enough), and
 * the first and second halves of the sampled profiles agree within their sampling noise (:func:`agreement`).
 
 Two runs (the two initial conditions of §2.1, or two contact times) **agree** when
@@ -22,10 +24,19 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
-           "series_gate", "certificate_rows", "K_SIGMA"]
+           "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
+
+#: the most a steady window's mean down-slope velocity may change over the window (least-squares drift plus its
+#: 99 % error), as a fraction of the velocity.  Chosen, not measured: in steady state phi^s(z) does not depend on the
+#: shear rate (§5.3: flux and diffusion are both linear in it), so a 2 % change of the velocity over the samples
+#: changes the segregation time scale by ~2 % and the profile not at all.  (Set 2026-12-17, session 9, when the
+#: deep phibar = 0.5 runs' samples were found still accelerating by 0.35 % (R = 3) and 0.9 % (R = 6) per 100 time
+#: units, with sample noise 0.27 % and 0.13 %: the earlier significance test would fail any drift its noise
+#: resolves, so the better a flow is measured the longer it would have to run.)
+U_DRIFT_TOL = 0.02
 
 
 @dataclass(frozen=True)
@@ -170,11 +181,59 @@ def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
     return slope * T, se * T, float(stats.t.ppf(0.995, len(t) - 2))
 
 
+def velocity_drift(t: np.ndarray, u: np.ndarray, tol: float = U_DRIFT_TOL) -> tuple[float, float, bool]:
+    """Equivalence test of the mean velocity over a window: its least-squares drift plus the two-sided 99 % error of
+    the drift must be within ``tol`` of the mean.
+
+    Parameters
+    ----------
+    t, u : ndarray
+        Sample times and mean down-slope velocities, at least 4.
+    tol : float
+        Largest allowed change over the window, as a fraction of the mean velocity.
+
+    Returns
+    -------
+    tuple
+        (drift / mean, standard error / mean, passes).
+    """
+    du, se, crit = com_drift(t, u)
+    scale = abs(float(np.mean(u))) or 1.0
+    return du / scale, se / scale, bool(abs(du) + crit * se <= tol * scale)
+
+
+def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None) -> dict:
+    """The part of :func:`rate_test` made without profiles: the large grains' centre of mass inside its 99 %
+    interval of zero drift and (given ``u_mean`` with no NaN) :func:`velocity_drift`.  The worker applies it to its
+    last samples to decide whether to stop (:class:`bidiseg.dem.scene.Steady` ``resample``).
+
+    Parameters
+    ----------
+    t, z_com : ndarray
+        Sample times and large-grain centre-of-mass heights.
+    u_mean : ndarray, optional
+        The samples' mean down-slope velocities.
+
+    Returns
+    -------
+    dict
+        ``com_drift``, ``com_noise`` (d^s over the window), ``u_drift``, ``u_noise`` (fractions of the mean velocity,
+        NaN without velocities) and ``steady``.
+    """
+    drift, noise, crit = com_drift(t, z_com)
+    ok = abs(drift) <= crit * noise
+    u_drift = u_noise = float("nan")
+    if u_mean is not None and np.all(np.isfinite(u := np.asarray(u_mean, float))):
+        u_drift, u_noise, u_ok = velocity_drift(t, u)
+        ok = ok and u_ok
+    return {"com_drift": drift, "com_noise": noise, "u_drift": u_drift, "u_noise": u_noise, "steady": bool(ok)}
+
+
 def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA,
               u_mean: np.ndarray | None = None) -> RateTest:
-    """Segregation-rate test of one run: the centre-of-mass drift (and, given ``u_mean``, the mean velocity's)
-    within its 99 % interval of zero, and the first and second halves of the sampled profiles agreeing within
-    ``k`` standard errors.
+    """Segregation-rate test of one run: the centre-of-mass drift within its 99 % interval of zero (and, given
+    ``u_mean``, the mean velocity's drift within U_DRIFT_TOL, :func:`velocity_drift`), and the first and second
+    halves of the sampled profiles agreeing within ``k`` standard errors.
 
     Parameters
     ----------
@@ -197,15 +256,8 @@ def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: floa
         raise ValueError(f"the rate test needs >= 4 sampled profiles, got {s.shape[0]}")
     half = s.shape[0] // 2
     halves = agreement(s[:half], s[half:], k)
-    drift, noise, crit = com_drift(t_com, z_com)
-    ok = abs(drift) <= crit * noise and halves.agree
-    u_drift = u_noise = float("nan")
-    if u_mean is not None and np.all(np.isfinite(u := np.asarray(u_mean, float))):
-        du, du_noise, _ = com_drift(t_com, u)
-        scale = abs(float(np.mean(u))) or 1.0
-        u_drift, u_noise = du / scale, du_noise / scale
-        ok = ok and abs(du) <= crit * du_noise
-    return RateTest(drift, noise, halves, bool(ok), u_drift, u_noise)
+    d = drift_test(t_com, z_com, u_mean)
+    return RateTest(d["com_drift"], d["com_noise"], halves, bool(d["steady"] and halves.agree), d["u_drift"], d["u_noise"])
 
 
 def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: float = K_SIGMA) -> dict:

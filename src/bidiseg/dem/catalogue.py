@@ -16,7 +16,7 @@ from dataclasses import replace
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
-__all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
+__all__ = ["TIERS", "R3_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
            "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
            "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
            "TC_PAIR_SEED_TWIN", "tc_pair",
@@ -30,6 +30,14 @@ __all__ = ["TIERS", "R3_T_MAX", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
 #: 0.9 later than 0.5.  (That run then passed the test at t = 4520, its centre of mass level from t ~ 4000.)  The
 #: running run continued under the new key (:func:`bidiseg.dem.run.adopt`).
 R3_T_MAX = 20000.0
+
+#: steady detection of the deep and paper chutes at R < 4 and R >= 4: the plateau test starts the sampling, which goes
+#: on until the last 10 samples' centre of mass and mean velocity are level (``resample``; set 2026-12-17, session
+#: 9: both deep phibar = 0.5 runs passed the plateau test while their velocity still rose 0.35-0.9 % per 100 time
+#: units, so their 10 samples would have failed the certificate's rate test).  The running runs continued under the
+#: new keys (:func:`bidiseg.dem.run.adopt`).
+DEEP_STEADY = (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX, resample=True),
+               S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0, resample=True))
 
 #: chute parameters per tier: box (in d^l) and, where a pair, steady detection for R < 4 and R >= 4, mass per area,
 #: t_c, sampling (its value is long: read it in the source, or print it)
@@ -49,8 +57,7 @@ TIERS: dict[str, dict] = {
     # running run is orphaned; the settle drag is the deep tier's fix for the 250 d^s fall that lost atoms.)
     "paper": {"box": ((12, 8), (12, 8)), "mass": paper.MASS_PER_AREA, "t_c": 0.005, "settle": 80.0,
               "base": "mixed", "both_ics": True, "settle_damping": 0.2,
-              "steady": (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX),
-                         S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0)), "samples": (10, 100.0)},
+              "steady": DEEP_STEADY, "samples": (10, 100.0)},
     # the paper's depth and base (§2.1) in the smallest box holding >= 50 large grains (DEEP_BOXES), both initial
     # conditions; t_c = 0.04 (8x softer than the paper) as a stated cost trade-off: the convergence pair (2026-12-16)
     # found it NOT converged against 0.02 (bulk Phi 0.693 vs 0.678, phi^s rms 0.09, chi 6.4 at equal times in the
@@ -59,8 +66,7 @@ TIERS: dict[str, dict] = {
     # measured flow times; book: What DEM accuracy costs)
     "deep": {"box": "min_large", "mass": paper.MASS_PER_AREA, "t_c": 0.04, "settle": 80.0, "u0": 50.0,
              "base": "mixed", "both_ics": True, "settle_damping": 0.2,
-             "steady": (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX),
-                        S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0)), "samples": (10, 100.0)},
+             "steady": DEEP_STEADY, "samples": (10, 100.0)},
 }
 
 #: measured throughput of a deep run, atom-steps per second on one core with a second deep run on the other.  The

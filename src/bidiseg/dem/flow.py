@@ -26,7 +26,25 @@ if TYPE_CHECKING:
     from .scene import Outputs, ParticleSet, Scene
     from .worker import Worker
 
-__all__ = ["Flow"]
+__all__ = ["Flow", "without_defaults"]
+
+
+def without_defaults(spec: dict, defaults: dict) -> dict:
+    """``spec`` without the fields of ``defaults`` that hold their default value (fields added after runs were
+    archived stay out of the scene key until set).
+
+    Parameters
+    ----------
+    spec : dict
+        A dataclass's fields.
+    defaults : dict
+        Field name -> default value.
+
+    Returns
+    -------
+    dict
+    """
+    return {k: v for k, v in spec.items() if not (k in defaults and v == defaults[k])}
 
 
 class Flow(ABC):
@@ -126,11 +144,7 @@ class Flow(ABC):
         -------
         dict
         """
-        spec = asdict(self)
-        for k, v in self.keyless_defaults.items():
-            if spec.get(k, v) == v:
-                spec.pop(k, None)
-        return spec
+        return without_defaults(asdict(self), self.keyless_defaults)
 
     # -- what a scene of this kind is --
     @abstractmethod

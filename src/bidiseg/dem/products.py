@@ -116,7 +116,7 @@ def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
     dump's flowing grains as (z above the origin, diameter, large-grain indicator)."""
     scene, state, _ = run_info(run_dir)
     _require(scene, product, run_dir)
-    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    files = _sample_files(run_dir, state)
     if not files:
         raise RuntimeError(f"{run_dir}: no sample dumps")
     dumps = [read_dump(f) for f in files]
@@ -125,6 +125,55 @@ def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
     grains = [(d["z"] - z_base, d["diameter"], _large(d).astype(float)) for d in dumps]
     return {"scene": scene, "state": state, "base_top": z_base, "dumps": dumps, "grains": grains,
             "Lxy": scene.flow.lateral_box(scene.particles.R, box)}
+
+
+def _sample_files(run_dir: Path, state: dict) -> list[Path]:
+    """The sample dumps a run's products use: all of them, or for a resampled run (state ``sample_window``) its last
+    ``n_samples``, the earlier ones set aside as the approach to steady state."""
+    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    win = state.get("sample_window")
+    if win is None:
+        return files
+    want = [run_dir / "dumps" / f"sample_{i:03d}.txt" for i in range(int(win["first"]), int(state["samples"]))]
+    missing = [f.name for f in want if not f.exists()]
+    if missing:
+        raise RuntimeError(f"{run_dir}: sample dumps of its window missing: {', '.join(missing)}")
+    return want
+
+
+def _dump_stats(d: dict, zi: np.ndarray, diam: np.ndarray, scene: Scene) -> tuple[float, float, float]:
+    """(t from the start of the flow, mass-weighted mean down-slope velocity or NaN, large grains' centre of mass
+    in the heights ``zi``) of one sample dump ``d``."""
+    large = _large(d)
+    m = diam[large] ** 3
+    z_com = float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan
+    u_mean = float(np.sum(diam**3 * d["vx"]) / np.sum(diam**3)) if "vx" in d else np.nan
+    return d.get("_step", 0) * scene.contact.dt - scene.flow.time_origin(), u_mean, z_com
+
+
+def sample_stats(run_dir: Path, scene: Scene, indices) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, mean down-slope velocities and large-grain centres of mass (d^s, in the box's own z) of the sample
+    dumps ``indices`` of a run, finished or not: what the worker judges a resampled run's window on.
+
+    Parameters
+    ----------
+    run_dir : Path
+    scene : Scene
+        The run's scene.
+    indices : iterable of int
+        Sample numbers (``dumps/sample_NNN.txt``).
+
+    Returns
+    -------
+    tuple of ndarray
+        (t, u_mean, z_com).
+    """
+    rows = []
+    for i in indices:
+        d = read_dump(Path(run_dir) / "dumps" / f"sample_{i:03d}.txt")
+        rows.append(_dump_stats(d, d["z"], d["diameter"], scene))
+    t, u, z = (np.array(c, float) for c in zip(*rows)) if rows else (np.empty(0),) * 3
+    return t, u, z
 
 
 def _averaged(run: dict, z: np.ndarray, c: float) -> coarse.Profile1D:
@@ -165,16 +214,15 @@ def _profiles_of(run: dict, c: float | None) -> dict:
     base_mom, base_mass = 0.0, 0.0  # mass-weighted down-slope velocity of the grains at the base top
     for d, (zi, diam, sp) in zip(dumps, run["grains"]):
         profs.append(coarse.profile_1d(zi, diam, sp, Lx, Ly, z, c))
-        u_mean.append(float(np.sum(diam**3 * d["vx"]) / np.sum(diam**3)) if "vx" in d else np.nan)
+        ti, ui, ci = _dump_stats(d, zi, diam, scene)
+        t.append(ti)
+        u_mean.append(ui)
+        z_com.append(ci)
         if "vx" in d:
             us.append(coarse.velocity_1d(zi, diam, d["vx"], Lx, Ly, z, c))
             at_base = np.abs(zi) <= BASE_LAYER / 2
             base_mom += float(np.sum(diam[at_base] ** 3 * d["vx"][at_base]))
             base_mass += float(np.sum(diam[at_base] ** 3))
-        large = _large(d)
-        m = diam[large] ** 3
-        z_com.append(float(np.sum(m * zi[large]) / np.sum(m)) if large.any() else np.nan)
-        t.append(d.get("_step", 0) * scene.contact.dt - scene.flow.time_origin())
     return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
             "u_mean": np.array(u_mean), "scene": scene, "state": run["state"], "base_top": z_base,
             "n_large": int(np.sum(_large(dumps[0]))), "u_base": base_mom / base_mass if base_mass > 0 else float("nan")}

@@ -70,7 +70,8 @@ def status(root: Path) -> list[dict]:
         ``z_com`` of the flow stage,
         ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
         or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
-        end: steady at the next test, then its samples).  A directory without a readable scene or state is
+        end: steady at the next test, then its samples), ``resample`` (the scene's) and ``sample_window`` (a
+        resampled run's last judgement of its latest samples, or None).  A directory without a readable scene or state is
         listed with its ``stage`` as the reason.
     """
     rows = []
@@ -138,12 +139,14 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
             "n_atoms": st.get("n_atoms"), "dt": sc.contact.dt,
             "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
             "steady_at": st.get("steady_at"), "steady_test": test,
-            "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t)}
+            "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t),
+            "resample": sc.steady.resample, "sample_window": st.get("sample_window")}
 
 
 def run_time_left(row: dict) -> tuple[float, float] | None:
     """Wall hours a run can still take, at its rate so far (:func:`status` row): from ending at ``t_earliest``
-    to running to its bound (in the sampling stage the end is known: both are ``t_earliest``).
+    to running to its bound (in the sampling stage of a run that does not resample the end is known: both are
+    ``t_earliest``).
 
     Parameters
     ----------
@@ -157,7 +160,7 @@ def run_time_left(row: dict) -> tuple[float, float] | None:
     """
     if not row.get("rate") or row.get("t_earliest") is None:
         return None
-    end = row["t_earliest"] if row["stage"] == "sample" else row["t_bound"]
+    end = row["t_earliest"] if row["stage"] == "sample" and not row.get("resample") else row["t_bound"]
     return (max(row["t_earliest"] - row["t"], 0) / row["rate"] / 3600, max(end - row["t"], 0) / row["rate"] / 3600)
 
 
@@ -167,8 +170,9 @@ def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
     o, s = scene.outputs, scene.steady
     if t is None or st.get("stage") == "done":
         return None
-    if st.get("stage") == "sample":
-        return st["stage_start"] + o.n_samples * o.sample_every
+    if st.get("stage") == "sample":  # resampling: one more sample at least once n are taken
+        return max(st["stage_start"] + o.n_samples * o.sample_every,
+                   t + o.sample_every if s.resample and st.get("samples", 0) >= o.n_samples else t)
     t0 = st.get("stage_start", 0.0)
     return max(t, t0 + max(s.t_min, 2 * s.window)) + o.n_samples * o.sample_every
 
@@ -214,19 +218,29 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[st
     tmp.replace(p)
 
 
-def _without_t_max(spec: dict) -> dict:
-    return {**spec, "steady": {k: v for k, v in spec["steady"].items() if k != "t_max"}}
+#: the detector fields a continuation may change (:func:`_continues`): neither enters a LAMMPS command
+_CONTINUABLE = ("t_max", "resample")
+
+
+def _rest(spec: dict) -> dict:
+    return {**spec, "steady": {k: v for k, v in spec["steady"].items() if k not in _CONTINUABLE}}
 
 
 def _continues(old: dict, new: dict) -> bool:
-    """Whether the run of spec ``old`` is, so far, the run of spec ``new``: they differ only by a smaller t_max."""
-    return _without_t_max(old) == _without_t_max(new) and old["steady"]["t_max"] < new["steady"]["t_max"]
+    """Whether the run of spec ``old`` is, so far, the run of spec ``new``: they differ only by a smaller t_max
+    and/or by resampling turned on (:class:`bidiseg.dem.scene.Steady`), never the other way."""
+    so, sn = old["steady"], new["steady"]
+    r_old, r_new = bool(so.get("resample", False)), bool(sn.get("resample", False))
+    return (_rest(old) == _rest(new) and so["t_max"] <= sn["t_max"] and r_old <= r_new
+            and (so["t_max"] < sn["t_max"] or r_old < r_new))
 
 
 def _bound_reached(st: dict) -> bool:
-    """Whether a run's trajectory already depends on its t_max: it left the flow (or shear) stage by reaching it.
-    A chute that went on to sample because it was steady (``steady_at`` set) has not."""
-    return st.get("stage") in ("sample", "done") and st.get("steady_at") is None
+    """Whether a run's trajectory already depends on its t_max: it left the flow (or shear) stage by reaching it,
+    or stopped resampling at its bound.  A chute that went on to sample because it was steady (``steady_at`` set)
+    has not."""
+    return (st.get("stage") in ("sample", "done") and st.get("steady_at") is None) or bool(
+        st.get("sample_window", {}).get("bound"))
 
 
 def _worker_running(d: Path) -> bool:
@@ -278,19 +292,29 @@ def _record_adoption(d: Path, old_name: str, old: dict, st: dict, spec: dict) ->
     if not any(a.get("from") == old_name for a in prov.get("adopted", [])):
         prov.setdefault("adopted", []).append({
             "from": old_name, "t": st["history"][-1][0] if st.get("history") else None, "stage": st.get("stage"),
-            "t_max_from": old["steady"]["t_max"], "t_max_to": spec["steady"]["t_max"],
+            "samples": st.get("samples"), "t_max_from": old["steady"]["t_max"], "t_max_to": spec["steady"]["t_max"],
+            "resample_from": bool(old["steady"].get("resample", False)),
+            "resample_to": bool(spec["steady"].get("resample", False)),
             "when": datetime.datetime.now(datetime.UTC).isoformat()})
-    for path, text in ((prov_p, json.dumps(prov, indent=1)), (d / "scene.json", json.dumps(spec, indent=1, sort_keys=True))):
+    writes = [(prov_p, json.dumps(prov, indent=1))]
+    if spec["steady"].get("resample") and st.get("stage") == "done" and "sample_window" not in st:
+        # finished by the old rule: the worker judges its last samples and goes on sampling if they are not level
+        writes.append((d / "state.json", json.dumps({**st, "stage": "sample"}, indent=1)))
+    writes.append((d / "scene.json", json.dumps(spec, indent=1, sort_keys=True)))
+    for path, text in writes:
         tmp = path.with_suffix(".tmp")
         tmp.write_text(text)
         tmp.replace(path)
 
 
 def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None:
-    """Continue, as ``scene``, the run of a predecessor that differs from it only by a smaller ``steady.t_max``.
+    """Continue, as ``scene``, the run of a predecessor that differs from it only by a smaller ``steady.t_max`` and/or
+    by resampling turned on (``steady.resample``).
 
     Raising a run's bound changes its key but not its trajectory: the deck is the same (t_max enters no LAMMPS
-    command) and the worker decides when to stop only when the bound is reached.  So a run of the old key that has
+    command) and the worker decides when to stop only when the bound is reached.  Turning resampling on changes when
+    sampling stops, not what is run; a predecessor that finished by the old rule is set back to sampling (the worker
+    judges its last samples first).  So a run of the old key that has
     not reached its bound (still settling or flowing, or gone on to sample because it was steady) is the new
     scene's run so far.  Under its lock (:mod:`.lock`), it is first renamed to the new run directory, then its
     ``scene.json`` is rewritten and the adoption recorded in its ``provenance.json`` (``adopted``: the old directory,

@@ -14,10 +14,11 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from math import log, pi
+from typing import ClassVar
 
 import numpy as np
 
-from .flow import Flow
+from .flow import Flow, without_defaults
 from .flows.inclined_plane import BASES, INITIAL_CONDITIONS, InclinedPlane
 from .flows.simple_shear import SimpleShear
 from .species import Species, sphere_mass
@@ -153,13 +154,33 @@ class Outputs:
 @dataclass(frozen=True)
 class Steady:
     """Steady state is detected, not assumed: the run goes on until the depth-averaged velocity and the
-    large-particle centre of mass change by less than these between two consecutive windows."""
+    large-particle centre of mass change by less than these between two consecutive windows.
+
+    With ``resample`` the detector only starts the sampling: the run goes on sampling until its last
+    ``Outputs.n_samples`` samples pass :func:`bidiseg.steadiness.drift_test` (the large grains' centre of mass and
+    the mean velocity level over them, as the certificate's rate test asks), or its flow time reaches
+    ``t_max + n_samples * sample_every``; the earlier samples are set aside (``state.json["sample_window"]``).
+    Sampling does not change the trajectory, so this costs no more than the run needs.
+    """
 
     window: float = 100.0
     rel_velocity: float = 0.03
     com: float = 0.1  # in d^l
     t_min: float = 200.0
     t_max: float = 3000.0
+    resample: bool = False
+
+    #: fields added after runs were archived: left out of the spec (and so of the key) while they hold this default
+    keyless_defaults: ClassVar[dict[str, object]] = {"resample": False}
+
+    def spec(self) -> dict:
+        """The detector's fields as a dict, without the ``keyless_defaults`` that hold their default.
+
+        Returns
+        -------
+        dict
+        """
+        return without_defaults(asdict(self), self.keyless_defaults)
 
     def plateau(self, history, t: float, t0: float, R: float) -> dict | None:
         """The steady test now: the means of the flow's history over the last two windows.
@@ -233,11 +254,15 @@ class Scene:
         if not isinstance(self.flow, Flow):
             raise TypeError(f"flow must be a Flow (one of {Flow.registered()}), got {type(self.flow).__name__}")
         self.flow.check(self.particles)
+        if self.steady.resample and self.outputs.n_samples < 4:
+            raise ValueError(f"steady.resample judges the last outputs.n_samples samples' drift: it needs >= 4, "
+                             f"got n_samples = {self.outputs.n_samples}")
 
     def spec(self) -> dict:
         """The canonical, JSON-serialisable description (what the content hash is taken of).
 
-        The flow's ``keyless_defaults`` are omitted while they hold their default value (:meth:`Flow.spec`), so
+        The flow's and the detector's ``keyless_defaults`` are omitted while they hold their default value
+        (:meth:`Flow.spec`, :meth:`Steady.spec`), so
         fields added after runs were archived keep every existing key (tests/data/scene_keys.json freezes them).
 
         Returns
@@ -246,6 +271,7 @@ class Scene:
         """
         spec = asdict(self)
         spec["flow"] = self.flow.spec()
+        spec["steady"] = self.steady.spec()
         return spec
 
     def key(self) -> str:

@@ -296,6 +296,10 @@ class InclinedPlane(Flow):
             w.progress(wall, n_flow * w.chunk / w.dt)
         w.dump("base", "base", False)
         while st["stage"] == "sample":
+            if self.sampled_enough(w):  # judged on resuming too: a run adopted into resampling may be done
+                st["stage"] = "done"
+                w.save()
+                break
             wall = w.run_for(w.chunk, first)
             first = False
             st["wall"] += wall
@@ -303,10 +307,44 @@ class InclinedPlane(Flow):
             if t - st["stage_start"] >= (st["samples"] + 1) * sc.outputs.sample_every - 1e-9:
                 w.dump(f"sample_{st['samples']:03d}", "flow", sc.outputs.velocity)
                 st["samples"] += 1
-                if st["samples"] >= sc.outputs.n_samples:
-                    st["stage"] = "done"
             w.save()
             w.progress(wall, n_flow * w.chunk / w.dt)
+
+    def sampled_enough(self, worker: Worker) -> bool:
+        """Whether the sampling is over: ``n_samples`` taken, and with ``steady.resample`` the last ``n_samples``
+        level (:func:`bidiseg.steadiness.drift_test` on their dumps) or the flow time at its bound
+        (``t_max + n_samples * sample_every``).  Records ``state["sample_window"]``: the first sample used, the
+        test's numbers and whether the bound ended it.
+
+        Parameters
+        ----------
+        worker : bidiseg.dem.worker.Worker
+            The running worker (its state and dumps).
+
+        Returns
+        -------
+        bool
+        """
+        from ... import steadiness
+        from ..products import sample_stats
+
+        sc, st = worker.scene, worker.state
+        o, n = sc.outputs, sc.outputs.n_samples
+        if st["samples"] < n:
+            return False
+        if not sc.steady.resample:
+            return True
+        if st["samples"] > 999:
+            raise RuntimeError(f"{worker.dir}: more than 999 samples; the sample dumps' names hold three digits")
+        if worker.nprocs > 1:  # every rank reads the dumps rank 0 renamed: a collective command orders them
+            worker.lmp.command("run 0 post no")
+        first = st["samples"] - n
+        t, u, z_com = sample_stats(worker.dir, sc, range(first, st["samples"]))
+        test = steadiness.drift_test(t, z_com, u if sc.outputs.velocity else None)
+        bound = worker.time() - self.time_origin() >= sc.steady.t_max + n * o.sample_every - 1e-9
+        st["sample_window"] = {"first": first, **{k: float(v) for k, v in test.items() if k != "steady"},
+                               "steady": test["steady"], "bound": bool(bound and not test["steady"])}
+        return bool(test["steady"] or bound)
 
     def expected_time(self, scene: Scene) -> float:
         """settle + t_max + sampling."""

@@ -1,0 +1,154 @@
+"""Resampling (Steady.resample, the deep and paper chutes): sampling goes on until the last n samples' centre of
+mass and mean velocity are level (bidiseg.steadiness.drift_test), or the flow time reaches its bound; products use
+that window.  Checked on synthetic dumps with a stand-in worker (no LAMMPS), against the null of a run that keeps
+accelerating, and through adoption of a run that finished by the old rule."""
+
+import json
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from test_two_sided import _dump
+
+from bidiseg.dem import catalogue, products
+from bidiseg.dem.run import adopt, run_dir
+
+N = 10
+
+
+def _scene(resample=True, t_max=6000.0):
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    return replace(sc, steady=replace(sc.steady, resample=resample, t_max=t_max))
+
+
+def _worker(tmp_path, sc, u_of_k, n_samples, t=None):
+    """A stand-in worker whose run directory holds ``n_samples`` dumps, sample k at flow time 1000 + 100 k with
+    mean velocity ``u_of_k(k)`` and a level large-grain centre of mass."""
+    d = run_dir(sc, tmp_path)
+    (d / "dumps").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(1)
+    for k in range(n_samples):
+        z = np.concatenate([rng.uniform(1, 61, 300), rng.uniform(20, 50, 20)])
+        diam = np.concatenate([np.ones(300), np.full(20, 3.0)])
+        typ = np.concatenate([np.ones(300), np.full(20, 2)])
+        step = int((sc.flow.settle_time + 1000 + 100 * k) / sc.contact.dt)
+        _dump(d / "dumps" / f"sample_{k:03d}.txt", step, z, diam, typ, np.full(320, u_of_k(k)))
+    t_now = sc.flow.settle_time + 1000 + 100 * (n_samples - 1) if t is None else t
+    state = {"stage": "sample", "samples": n_samples, "steady_at": 900.0}
+    return SimpleNamespace(scene=sc, state=state, dir=d, nprocs=1, time=lambda: t_now)
+
+
+def level(k):
+    return 90.0 + 0.1 * np.sin(k)
+
+
+def accelerating(k):  # +1 per 100 time units: 10 % over a 10-sample window
+    return 80.0 + 1.0 * k
+
+
+def test_a_window_still_accelerating_is_sampled_on_and_the_level_one_is_kept(tmp_path):
+    sc = _scene()
+    ramp = lambda k: 80.0 + 2.5 * k if k < 4 else level(k)  # noqa: E731
+    w = _worker(tmp_path, sc, ramp, N)
+    assert not sc.flow.sampled_enough(w)  # samples 0-9 include the ramp
+    assert not w.state["sample_window"]["steady"] and not w.state["sample_window"]["bound"]
+    w = _worker(tmp_path, sc, ramp, N + 4)
+    assert sc.flow.sampled_enough(w)
+    win = w.state["sample_window"]
+    assert win["first"] == 4 and win["steady"] and abs(win["u_drift"]) < 0.01
+    w.state["stage"] = "done"
+    files = products._sample_files(w.dir, w.state)
+    assert [f.name for f in files] == [f"sample_{k:03d}.txt" for k in range(4, 14)]
+
+
+def test_a_run_that_keeps_accelerating_stops_only_at_its_bound(tmp_path):
+    sc = _scene(t_max=1500.0)
+    w = _worker(tmp_path, sc, accelerating, N + 5)  # flow time 2400 < 1500 + 1000
+    assert not sc.flow.sampled_enough(w)
+    w = _worker(tmp_path, sc, accelerating, N + 5, t=sc.flow.settle_time + 2500.0)
+    assert sc.flow.sampled_enough(w)
+    assert w.state["sample_window"]["bound"] and not w.state["sample_window"]["steady"]
+
+
+def test_without_resampling_n_samples_end_the_run_whatever_they_do(tmp_path):
+    sc = _scene(resample=False)
+    w = _worker(tmp_path, sc, accelerating, N)
+    assert sc.flow.sampled_enough(w) and "sample_window" not in w.state
+    assert not sc.flow.sampled_enough(_worker(tmp_path / "b", sc, accelerating, N - 1))
+    assert len(products._sample_files(w.dir, w.state)) == N
+
+
+def test_a_window_whose_dumps_are_missing_is_refused(tmp_path):
+    sc = _scene()
+    w = _worker(tmp_path, sc, level, N)
+    w.state["sample_window"] = {"first": 2}
+    w.state["samples"] = N + 2
+    with pytest.raises(RuntimeError, match="sample_010.txt, sample_011.txt"):
+        products._sample_files(w.dir, w.state)
+
+
+def test_resampling_is_not_in_the_key_of_a_scene_without_it_and_round_trips():
+    from bidiseg.dem.scene import Scene
+
+    off, on = _scene(resample=False), _scene(resample=True)
+    assert "resample" not in off.spec()["steady"] and on.spec()["steady"]["resample"] is True
+    assert off.key() != on.key() and Scene.from_spec(on.spec()) == on and Scene.from_spec(off.spec()) == off
+    assert catalogue.catalogue("deep")["chute_R6_phi0.5_th25"].steady.resample
+    assert not catalogue.catalogue("mini")["chute_R6_phi0.5_th25"].steady.resample
+    smoke = catalogue.catalogue("smoke")["chute_R3_phi0.5_th25"]  # 3 samples: no drift and error from them
+    with pytest.raises(ValueError, match="n_samples = 3"):
+        replace(smoke, steady=replace(smoke.steady, resample=True))
+
+
+def _run(root, scene, stage, steady_at, samples=N):
+    d = run_dir(scene, root)
+    (d / "dumps").mkdir(parents=True)
+    (d / "restart.bin").write_bytes(b"x" * 64)
+    st = {"stage": stage, "wall": 5.0, "samples": samples, "history": [[4520.0, 94.2, 58.9]], "stage_start": 4520.0,
+          "steady_at": steady_at}
+    (d / "state.json").write_text(json.dumps(st))
+    (d / "scene.json").write_text(json.dumps(scene.spec(), indent=1, sort_keys=True))
+    (d / "provenance.json").write_text(json.dumps({"launches": []}))
+    return d
+
+
+def test_a_run_finished_by_the_old_rule_is_adopted_back_into_sampling(tmp_path):
+    old, new = _scene(resample=False, t_max=catalogue.R3_T_MAX), catalogue.chute(3, 0.5, 25, "deep")
+    assert new.steady.resample and new.steady.t_max == old.steady.t_max
+    _run(tmp_path, old, "done", 4520.0)
+    d = adopt(new, tmp_path, inflight=tmp_path / "none")
+    assert d == run_dir(new, tmp_path)
+    st = json.loads((d / "state.json").read_text())
+    assert st["stage"] == "sample" and st["samples"] == N
+    rec = json.loads((d / "provenance.json").read_text())["adopted"][0]
+    assert (rec["resample_from"], rec["resample_to"], rec["stage"]) == (False, True, "done")
+
+
+@pytest.mark.parametrize("stage, steady_at", [("done", None), ("sample", None)])
+def test_a_run_at_its_bound_is_not_adopted_into_resampling(tmp_path, stage, steady_at):
+    old, new = _scene(resample=False, t_max=catalogue.R3_T_MAX), catalogue.chute(3, 0.5, 25, "deep")
+    _run(tmp_path, old, stage, steady_at)
+    assert adopt(new, tmp_path, inflight=tmp_path / "none") is None
+
+
+def test_resampling_is_never_turned_off_by_adoption(tmp_path):
+    on, off = _scene(resample=True, t_max=6000.0), _scene(resample=False, t_max=catalogue.R3_T_MAX)
+    _run(tmp_path, on, "sample", 4520.0)
+    assert adopt(off, tmp_path, inflight=tmp_path / "none") is None
+
+
+def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
+    from bidiseg.dem.run import run_status, run_time_left
+
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    win = {"first": 2, "com_drift": 0.1, "com_noise": 0.3, "u_drift": 0.03, "u_noise": 0.002, "steady": False,
+           "bound": False}
+    st = {"stage": "sample", "samples": 12, "stage_start": 4520.0, "wall": 3600.0, "history": [[4520.0, 94.0, 58.9]],
+          "steady_at": 4520.0, "sample_window": win}
+    row = run_status("r", sc, st)
+    assert row["sample_window"] == win and row["t"] == 5720.0 and row["t_earliest"] == 5820.0
+    fewest, most = run_time_left(row)
+    assert most > 10 * fewest  # the end is open: up to the bound
+    plain = run_status("r", replace(sc, steady=replace(sc.steady, resample=False)), {**st, "samples": 8})
+    assert run_time_left(plain)[0] == run_time_left(plain)[1]  # without resampling the end is known
