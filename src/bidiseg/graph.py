@@ -307,10 +307,12 @@ def scenes_for(need: Need, tier: str) -> list[Scene]:
 #: one kept as slip_cg.
 #: profiles 5: each sample's mass-weighted mean down-slope velocity (u_mean), and the rate test's velocity drift
 #: (bidiseg.steadiness.rate_test) in the steady gate and certificate.
-#: profiles 6: the rate test's velocity part an equivalence test (drift + its 99 % error within
-#: bidiseg.steadiness.U_DRIFT_TOL of the velocity), and a resampled run's profile from its last n samples only.
+#: (2026-12-17, no bump: the rate test's velocity part became an equivalence test, bidiseg.steadiness.U_DRIFT_TOL, and
+#: a resampled run's profile is made from its last n samples.  Both change only the products of resampled scenes --
+#: the deep and paper series, whose stored certificate is the one stored verdict -- and those scenes' keys, so their
+#: product keys, changed with them; every other profiles product is computed as before.)
 #: fits 1: store_fits of 2026-12-16 (stored in <tier>/fits.json, checked against its series' hash, not registered).
-PRODUCER_VERSIONS: dict[str, int] = {"profiles": 6, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
+PRODUCER_VERSIONS: dict[str, int] = {"profiles": 5, "cgscan": 1, "snapshots": 1, "spacetime": 1, "rdf": 1,
                                      "field2d": 1, "fits": 1, "tcrun": 2}
 
 
