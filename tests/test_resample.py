@@ -152,3 +152,20 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     assert most > 10 * fewest  # the end is open: up to the bound
     plain = run_status("r", replace(sc, steady=replace(sc.steady, resample=False)), {**st, "samples": 8})
     assert run_time_left(plain)[0] == run_time_left(plain)[1]  # without resampling the end is known
+
+
+def test_a_resampled_run_is_archived_from_its_window_only(tmp_path):
+    import shutil
+
+    from test_two_sided import _fake_run
+
+    d = _fake_run(tmp_path, "small_on_top", seed=1)
+    for k in (10, 11):  # two samples beyond the first ten, as a resampled run takes them
+        shutil.copy(d / "dumps" / f"sample_{k - 10:03d}.txt", d / "dumps" / f"sample_{k:03d}.txt")
+    st = json.loads((d / "state.json").read_text())
+    all_t = products.chute_profile(d).t_sample.values
+    st.update(samples=12, sample_window={"first": 2, "steady": True, "bound": False})
+    (d / "state.json").write_text(json.dumps(st))
+    ds = products.chute_profile(d)
+    assert ds.sizes["sample"] == N
+    np.testing.assert_allclose(ds.t_sample.values, all_t[2:])  # samples 2-11 (10, 11 repeat 0, 1)
