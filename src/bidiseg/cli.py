@@ -140,15 +140,20 @@ def _status(a: argparse.Namespace) -> int:
         if test is not None:
             steady += (f"; steady test: velocity {100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), "
                        f"large COM {test['dcom_dl']:.2f} d^l (<= {test['com']:g})")
-        win = r.get("sample_window")
-        if win is not None:
-            steady += (f"; samples {win['first']}-{r['samples'] - 1}: mean u drifts {100 * win['u_drift']:+.1f} %, large "
-                       f"COM {win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s"
-                       + (": level" if win["steady"] else (": at the bound" if win["bound"] else ": sampling on")))
+        if r.get("sample_window") is not None:
+            steady += "; " + _window_text(r)
         print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
               f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{_time_left(r)}")
     print(f"{len(rows)} run(s) under {where}")
     return 0
+
+
+def _window_text(r: dict) -> str:
+    """A resampling run's last judgement of its latest samples (a :func:`bidiseg.dem.run.status` row), in words."""
+    win = r["sample_window"]
+    verdict = "level" if win["steady"] else ("at the bound" if win["bound"] else "sampling on")
+    return (f"samples {win['first']}-{r['samples'] - 1}: mean u drifts {100 * win['u_drift']:+.1f} %, large COM "
+            f"{win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s: {verdict}")
 
 
 def _time_left(r: dict) -> str:
@@ -164,7 +169,7 @@ def _time_left(r: dict) -> str:
 def _status_markdown(rows: list[dict]) -> str:
     """The unfinished runs of :func:`bidiseg.dem.run.status` rows as a Markdown table (for data/README)."""
     out = ["| run | tier | stage | simulated t (of its bound) | samples | wall (s) | atom-steps (G) | "
-           "last mean u, large-grain COM | steady test (velocity, COM) |",
+           "last mean u, large-grain COM | steady test (velocity, COM), or the samples' |",
            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         if r.get("stage") == "done" or "tier" not in r:
@@ -174,6 +179,8 @@ def _status_markdown(rows: list[dict]) -> str:
         test = r["steady_test"]
         ts = "-" if test is None else f"{100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), " \
                                       f"{test['dcom_dl']:.2f} d^l (<= {test['com']:g})"
+        if r.get("sample_window") is not None:
+            ts = _window_text(r)
         work = "-" if not (r["t"] and r.get("n_atoms") and r.get("dt")) else f"{r['n_atoms'] * r['t'] / r['dt'] / 1e9:.1f}"
         out.append(f"| `{r['run'].rsplit('-', 2)[0]}` | {r['tier']} | {r['stage']} | {t} (<= {r['t_bound']:.0f}) | "
                    f"{r['samples']} of {r['n_samples']} | {r['wall']:,.0f} | {work} | {flow} | {ts} |")
