@@ -126,3 +126,18 @@ def test_snapshot_of_a_run_stopped_between_state_and_rename_takes_restart_tmp(tm
     checkpoint.restore_all(tmp_path / "b", tmp_path / "inflight")
     checkpoint.verify_restart(tmp_path / "b" / run.name)
     assert (tmp_path / "b" / run.name / "restart.bin").read_bytes() == new
+
+
+def test_a_resampling_run_is_checkpointed_without_the_samples_before_its_window(tmp_path):
+    run = _fake_run(tmp_path / "runs", stage="sample")
+    st = json.loads((run / "state.json").read_text())
+    for k in range(1, 13):
+        (run / "dumps" / f"sample_{k:03d}.txt").write_text(f"ITEM: TIMESTEP\n{k}\n")
+    st.update(samples=13, sample_window={"first": 3, "steady": False, "bound": False})
+    (run / "state.json").write_text(json.dumps(st))
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    out = tmp_path / "back"
+    checkpoint.restore_all(out, tmp_path / "inflight")
+    got = sorted(p.name for p in (out / run.name / "dumps").iterdir())
+    assert got == [f"sample_{k:03d}.txt" for k in range(3, 13)]
+    assert (run / "dumps" / "sample_000.txt").exists()  # the run directory keeps them

@@ -4,7 +4,8 @@ A run directory (``RUNS/<scene>-<tier>-<key>/``) resumes from ``restart.bin`` + 
 Those live outside the repository; when the machine is not kept, a run that spans sessions would start again
 from t = 0.  :func:`save` packs each unfinished run into ``data/inflight/<run>.tar.xz`` (a consistent
 snapshot: the restart and the state of one and the same chunk) and records its SHA-256 in
-``data/inflight/MANIFEST.json``; :func:`restore` unpacks one, verified, into an empty run directory, which
+``data/inflight/MANIFEST.json`` (a resampling run's samples before its window are left out: never read again);
+:func:`restore` unpacks one, verified, into an empty run directory, which
 :func:`bidiseg.dem.run.regenerate` does by itself when the directory is missing.
 """
 
@@ -72,7 +73,16 @@ def _snapshot(run: Path, tries: int = 20) -> dict[str, bytes]:
     raise CheckpointError(f"{run}: restart.bin and state.json kept changing or disagree; is the run writing?")
 
 
+def _set_aside(state: dict) -> set[str]:
+    """Names of the sample dumps before a resampling run's window (``state["sample_window"]["first"]``): its window
+    only moves on, so the worker never reads them again, and a checkpoint leaves them out (they stay in the run
+    directory)."""
+    win = state.get("sample_window")
+    return set() if win is None else {f"sample_{i:03d}.txt" for i in range(int(win["first"]))}
+
+
 def _pack(run: Path, blobs: dict[str, bytes]) -> bytes:
+    skip = _set_aside(json.loads(blobs["state.json"]))
     buf = io.BytesIO()
     with tarfile.open(fileobj=buf, mode="w:xz", preset=6) as tar:
         for name, data in blobs.items():
@@ -81,7 +91,8 @@ def _pack(run: Path, blobs: dict[str, bytes]) -> bytes:
             tar.addfile(info, io.BytesIO(data))
         dumps = run / "dumps"
         for p in sorted(dumps.glob("*.txt")) if dumps.is_dir() else []:
-            tar.add(p, arcname=f"dumps/{p.name}")
+            if p.name not in skip:
+                tar.add(p, arcname=f"dumps/{p.name}")
     return buf.getvalue()
 
 
