@@ -19,7 +19,8 @@ from .scene import Scene
 from .species import Species
 
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
-           "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "sample_stats", "flow_quality", "chute_profile", "series",
+           "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "sample_stats", "flow_quality",
+           "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
            "merge_series", "run_summary", "compare_runs", "NULL_MARGIN", "against_null", "last_launch",
            "HISTORY_VARS", "flow_history", "tc_run",
