@@ -56,7 +56,7 @@ def test_a_window_still_accelerating_is_sampled_on_and_the_level_one_is_kept(tmp
     w = _worker(tmp_path, sc, ramp, N + 4)
     assert sc.flow.sampled_enough(w)
     win = w.state["sample_window"]
-    assert win["first"] == 4 and win["steady"] and abs(win["u_drift"]) < 0.01
+    assert (win["first"], win["last"]) == (4, 13) and win["steady"] and abs(win["u_drift"]) < 0.01
     w.state["stage"] = "done"
     files = products._sample_files(w.dir, w.state)
     assert [f.name for f in files] == [f"sample_{k:03d}.txt" for k in range(4, 14)]
@@ -151,6 +151,8 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     from bidiseg.cli import _window_text
 
     assert _window_text(row) == "samples 2-11: mean u drifts +3.0 %, large COM +0.10 +- 0.30 d^s: sampling on"
+    row["sample_window"] = {**win, "last": 10}  # sample 11 taken, not yet judged
+    assert _window_text(row).startswith("samples 2-10:")
     fewest, most = run_time_left(row)
     assert most > 10 * fewest  # the end is open: up to the bound
     plain = run_status("r", replace(sc, steady=replace(sc.steady, resample=False)), {**st, "samples": 8})

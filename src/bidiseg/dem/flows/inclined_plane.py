@@ -313,8 +313,8 @@ class InclinedPlane(Flow):
     def sampled_enough(self, worker: Worker) -> bool:
         """Whether the sampling is over: ``n_samples`` taken, and with ``steady.resample`` the last ``n_samples``
         level (:func:`bidiseg.steadiness.drift_test` on their dumps) or the flow time at its bound
-        (``t_max + n_samples * sample_every``).  Records ``state["sample_window"]``: the first sample used, the
-        test's numbers and whether the bound ended it.
+        (``t_max + n_samples * sample_every``).  Records ``state["sample_window"]``: the first and last sample
+        judged, the test's numbers and whether the bound ended it.
 
         Parameters
         ----------
@@ -342,7 +342,8 @@ class InclinedPlane(Flow):
         t, u, z_com = sample_stats(worker.dir, sc, range(first, st["samples"]))
         test = steadiness.drift_test(t, z_com, u if sc.outputs.velocity else None)
         bound = worker.time() - self.time_origin() >= sc.steady.t_max + n * o.sample_every - 1e-9
-        st["sample_window"] = {"first": first, **{k: float(v) for k, v in test.items() if k != "steady"},
+        st["sample_window"] = {"first": first, "last": st["samples"] - 1,
+                               **{k: float(v) for k, v in test.items() if k != "steady"},
                                "steady": test["steady"], "bound": bool(bound and not test["steady"])}
         return bool(test["steady"] or bound)
 
