@@ -5,7 +5,7 @@ z_l(t).  It passes the **segregation-rate test** (:func:`rate_test`) when, over 
 
 * the drift of z_l (least-squares slope x window length) is inside its two-sided 99 % Student-t interval around
   zero (so a gate over 9 stationary runs rejects one of them by chance about 9 % of the time),
-* where the samples' mean down-slope velocity u_k is stored, its drift is small: |drift| + t_99 se <= U_DRIFT_TOL
+* where the samples' mean down-slope velocity u_k is stored, its drift is small: abs(drift) + t_99 se <= U_DRIFT_TOL
   of the mean velocity (:func:`velocity_drift`, an equivalence test: a flow still accelerating is not steady,
   whatever its phi^s does, while a flow whose velocity is known precisely is not failed for a drift too small to
   matter; the flow-stage detector's relative tolerance, 3 % per window, passes a uniformly accelerating flow once
