@@ -254,10 +254,10 @@ def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypa
     rows = steadiness.certificate_rows(ds)
     assert [(r["start"], r["rate_test"], r["certified"]) for r in rows] == [
         ("small_on_top", "passed", False), ("large_on_top", "failed", False)]
+    monkeypatch.setattr(data, "archive_root", lambda: root)  # not the shipped archive, which holds deep runs
     empty = report.deep_tier("fig14")
     assert "not in the archive yet" in empty
     graph.archive_finished("deep", runs, root)
-    monkeypatch.setattr(data, "archive_root", lambda: root)
     table = report.deep_tier("fig14")
     assert list(table.start) == ["small_on_top", "large_on_top"] and not table.certified.any()
 
