@@ -113,3 +113,64 @@ def test_flow_quality_on_a_bagnold_profile():
     assert q["bulk_Phi"] == pytest.approx(0.58) and q["slip"] == pytest.approx(0.0, abs=1e-12)
     q2 = products.flow_quality(z, np.full_like(z, 0.58), u + 0.1, 100.0)
     assert q2["slip"] == pytest.approx(0.1 / (1 - 0.05**1.5 + 0.1))
+
+
+# the deep R = 3, phibar = 0.5 small-on-top run's 16 samples (session 9, run dir of key 7c580d87d06856eb): flow time,
+# mass-weighted mean down-slope velocity, large-grain centre of mass; the worker stopped on samples 6-15
+R3_T = np.array([4560, 4640, 4760, 4840, 4960, 5040, 5160, 5240, 5360, 5440, 5560, 5640, 5760, 5840, 5960, 6040.0])
+R3_U = np.array([94.62, 94.85, 95.16, 94.98, 95.87, 96.29, 96.48, 96.89, 97.06, 97.38, 97.66, 97.70, 97.36, 97.41,
+                 97.59, 97.68])
+R3_Z = np.array([59.85, 59.91, 59.32, 59.63, 60.17, 59.72, 60.39, 60.79, 60.17, 60.26, 60.42, 60.21, 61.11, 60.93,
+                 60.47, 61.28])
+
+
+def test_the_offline_stopping_rule_stops_where_the_worker_did():
+    assert steadiness.first_level_window(R3_T, R3_Z, R3_U) == 15
+    assert steadiness.first_level_window(R3_T[:15], R3_Z[:15], R3_U[:15]) is None
+    # the centre of mass alone (no velocities) was level from the first window on
+    assert steadiness.first_level_window(R3_T, R3_Z) == 9
+    with pytest.raises(ValueError, match="n must be"):
+        steadiness.first_level_window(R3_T, R3_Z, n=3)
+
+
+# models of the two deep phibar = 0.5 runs' samples (exponential fits to their sample series; noise per sample)
+R3_MODEL = dict(u=steadiness.Approach(98.83, 94.62, 1040.0, 0.27), z=steadiness.Approach(61.5, 59.85, 1390.0, 0.34),
+                t_0=4560.0, t_end=9000.0)
+R6_MODEL = dict(u=steadiness.Approach(94.6, 84.0, 650.0, 0.18), z=steadiness.Approach(48.9, 49.0, 463.0, 0.2),
+                t_0=1600.0, t_end=6000.0)
+
+
+@pytest.mark.parametrize("model", [R3_MODEL, R6_MODEL], ids=["R3", "R6"])
+def test_looking_after_every_sample_rarely_stops_on_a_velocity_drift_above_the_tolerance(model):
+    """Sequential looks are many chances to stop early: at the measured noise, the window the rule stops on drifts
+    by more than U_DRIFT_TOL in truth in < 2 % of trials, and every trial stops before the bound."""
+    r = steadiness.stopping_trials(**model, reps=150, seed=2)
+    assert r["stopped"].all()
+    assert np.mean(r["u_drift"] > steadiness.U_DRIFT_TOL) < 0.02
+    assert np.median(r["u_drift"]) > 0.003  # it does stop while the flow still accelerates a little (by design)
+
+
+def test_a_flow_too_noisy_or_still_accelerating_is_not_stopped():
+    noisy = dict(R6_MODEL, u=steadiness.Approach(94.6, 84.0, 650.0, 3.0))  # 3 % noise: the drift cannot be bounded
+    assert np.mean(steadiness.stopping_trials(**noisy, reps=100, seed=3)["stopped"]) < 0.05
+    linear = dict(R6_MODEL, u=steadiness.Approach(1e6, 84.0, 3e7, 0.18))  # +2.8 % per 900 time units, for ever
+    assert not steadiness.stopping_trials(**linear, reps=50, seed=4)["stopped"].any()
+
+
+def test_the_window_cannot_see_a_slow_centre_of_mass_so_a_certificate_needs_the_second_start():
+    """The rule's centre-of-mass part is a significance test: with 10 samples at the R = 3 noise it resolves only
+    ~1.1 d^s over the window, so a centre of mass relaxing with tau = 4000 is stopped on while still ~2.7 d^s from
+    its steady value (stopping is set by the velocity).  That is why one start is never certified: the other start,
+    approaching from the other side, must agree with it (steadiness.certificate)."""
+    slow = dict(R3_MODEL, z=steadiness.Approach(64.0, 59.85, 4000.0, 0.34))
+    r = steadiness.stopping_trials(**slow, reps=100, seed=5)
+    assert r["stopped"].all() and np.median(r["z_left"]) > 2.0
+    fast = steadiness.stopping_trials(**R3_MODEL, reps=100, seed=5)
+    assert np.median(fast["z_left"]) < 1.0
+
+
+def test_stopping_trials_refuse_unbounded_work():
+    with pytest.raises(ValueError, match="reps"):
+        steadiness.stopping_trials(**R6_MODEL, reps=10**6)
+    with pytest.raises(ValueError, match="samples"):
+        steadiness.stopping_trials(**dict(R6_MODEL, t_end=1e7))

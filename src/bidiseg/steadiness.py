@@ -20,11 +20,13 @@ chi = sqrt(mean_z[(mean_a - mean_b)^2 / (se_a^2 + se_b^2)]) <= k, with se the st
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import cache
 
 import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
-           "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test"]
+           "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
+           "first_level_window", "Approach", "stopping_trials"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -166,8 +168,6 @@ def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
     tuple of float
         (drift, its standard error, critical value).
     """
-    from scipy import stats
-
     t, z = np.asarray(t, float), np.asarray(z, float)
     if t.shape != z.shape or t.ndim != 1:
         raise ValueError("t and z must be 1-d arrays of one length")
@@ -178,7 +178,15 @@ def com_drift(t: np.ndarray, z: np.ndarray) -> tuple[float, float, float]:
     slope = float(np.sum(tc * (z - z.mean())) / np.sum(tc**2))
     resid = z - z.mean() - slope * tc
     se = float(np.sqrt(np.sum(resid**2) / (len(t) - 2) / np.sum(tc**2)))
-    return slope * T, se * T, float(stats.t.ppf(0.995, len(t) - 2))
+    return slope * T, se * T, _t99(len(t) - 2)
+
+
+@cache
+def _t99(dof: int) -> float:
+    """The two-sided 99 % Student-t critical value for ``dof`` degrees of freedom."""
+    from scipy import stats
+
+    return float(stats.t.ppf(0.995, dof))
 
 
 def velocity_drift(t: np.ndarray, u: np.ndarray, tol: float = U_DRIFT_TOL) -> tuple[float, float, bool]:
@@ -385,3 +393,101 @@ def certificate_rows(ds) -> list[dict]:
                          "max_abs_delta_phi_s": cert.get("max_abs_delta_phi_s", np.nan),
                          "noise": cert.get("noise", np.nan), "chi": cert.get("chi", np.nan)})
     return rows
+
+
+def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None, n: int = 10) -> int | None:
+    """The resampling stopping rule applied offline to a whole sample series: judged after each new sample, as the
+    worker does (:class:`bidiseg.dem.scene.Steady` ``resample``), the first window of the last ``n`` samples that
+    passes :func:`drift_test`.
+
+    Parameters
+    ----------
+    t, z_com : ndarray
+        Sample times and large-grain centre-of-mass heights, in order.
+    u_mean : ndarray, optional
+        The samples' mean down-slope velocities.
+    n : int
+        Samples per window (>= 4).
+
+    Returns
+    -------
+    int or None
+        Index of the window's last sample, or None if no window passes.
+    """
+    if n < 4:
+        raise ValueError(f"n must be >= 4 (a drift and its error), got {n}")
+    t, z_com = np.asarray(t, float), np.asarray(z_com, float)
+    for last in range(n - 1, len(t)):
+        w = slice(last - n + 1, last + 1)
+        if drift_test(t[w], z_com[w], None if u_mean is None else np.asarray(u_mean, float)[w])["steady"]:
+            return last
+    return None
+
+
+@dataclass(frozen=True)
+class Approach:
+    """A quantity relaxing to its steady value, x(t) = x_inf + (x_0 - x_inf) exp(-(t - t_0) / tau), measured with
+    independent Gaussian noise ``sigma`` per sample: the model of a run's samples behind :func:`stopping_trials`."""
+
+    x_inf: float
+    x_0: float
+    tau: float
+    sigma: float
+
+    def mean(self, t: np.ndarray, t_0: float) -> np.ndarray:
+        """x(t) without noise."""
+        return self.x_inf + (self.x_0 - self.x_inf) * np.exp(-(np.asarray(t, float) - t_0) / self.tau)
+
+
+def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, every: float = 100.0,
+                    t_end: float = 5000.0, reps: int = 500, seed: int = 0) -> dict:
+    """The operating characteristic of the resampling rule (:func:`first_level_window`) on relaxing runs: what it
+    lets through when it stops.
+
+    Each trial samples u and z every ``every`` time units from ``t_0`` to ``t_end`` with fresh noise, applies the
+    rule, and at the window it stops on records the **true** (noise-free) change of the mean velocity over the
+    window (a fraction of its mean), of the centre of mass over the window, and how far the centre of mass still is
+    from its steady value at the window's end.
+
+    Parameters
+    ----------
+    u, z : Approach
+        Mean down-slope velocity and large-grain centre of mass of the modelled run.
+    t_0 : float
+        Time of the first sample.
+    n : int
+        Samples per window.
+    every : float
+        Time between samples.
+    t_end : float
+        The last sample's time (the run's bound); at most 1000 samples.
+    reps : int
+        Trials, 1-100000.
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    dict
+        Arrays over the trials: ``stopped`` (bool), ``t_stop`` (window end), ``u_drift`` (relative), ``z_drift``,
+        ``z_left`` (NaN where the rule never stopped).
+    """
+    ts = t_0 + every * np.arange(int(np.floor((t_end - t_0) / every + 1e-9)) + 1)
+    if not 1 <= reps <= 100_000:
+        raise ValueError(f"reps must be within 1-100000, got {reps}")
+    if not n <= len(ts) <= 1000:
+        raise ValueError(f"t_0, t_end and every give {len(ts)} samples; need {n}-1000")
+    rng = np.random.default_rng(seed)
+    um, zm = u.mean(ts, t_0), z.mean(ts, t_0)
+    out = {k: np.full(reps, np.nan) for k in ("t_stop", "u_drift", "z_drift", "z_left")}
+    for r in range(reps):
+        last = first_level_window(ts, zm + z.sigma * rng.standard_normal(len(ts)),
+                                  um + u.sigma * rng.standard_normal(len(ts)), n)
+        if last is None:
+            continue
+        w = slice(last - n + 1, last + 1)
+        out["t_stop"][r] = ts[last]
+        out["u_drift"][r] = (um[w][-1] - um[w][0]) / np.mean(um[w])
+        out["z_drift"][r] = zm[w][-1] - zm[w][0]
+        out["z_left"][r] = abs(zm[last] - z.x_inf)
+    return {"stopped": np.isfinite(out["t_stop"])} | out
