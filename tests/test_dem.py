@@ -140,6 +140,25 @@ def test_smoke_intruder_scene(tmp_path):
     assert int(np.sum(dump["type"] == 2)) == 1  # one large intruder among the flowing grains
 
 
+def test_a_resampling_chute_judges_its_windows_under_two_mpi_ranks(tmp_path):
+    """With resampling the worker reads its sample dumps after every sample; under 2 ranks a collective ``run 0``
+    orders those reads after rank 0's rename.  A smoke chute whose detector fires at t_min samples on, under
+    ``mpiexec -n 2``, to its bound, judging a window after each sample beyond the 4th, without hanging."""
+    from dataclasses import replace
+
+    sc = catalogue.catalogue("smoke")["chute_R3_phi0.5_th25"]
+    sc = replace(sc, steady=replace(sc.steady, resample=True, rel_velocity=10.0, com=1e3, t_min=40.0, t_max=60.0),
+                 outputs=replace(sc.outputs, n_samples=4))
+    d = regenerate(sc, tmp_path, ranks=2, progress=False, max_seconds=600)
+    st = json.loads((d / "state.json").read_text())
+    assert st["stage"] == "done" and st["ranks"] == 2
+    assert st["steady_at"] == pytest.approx(sc.flow.settle_time + 40.0)  # absolute time: the detector fired at t_min
+    w = st["sample_window"]
+    assert st["samples"] > 4 and w["last"] == st["samples"] - 1 and w["first"] == st["samples"] - 4
+    assert w["steady"] or w["bound"]
+    assert products.chute_profile(d).sizes["sample"] == 4  # the product is the judged window only
+
+
 def test_smoke_shear_box_loses_no_atoms_through_flips_under_two_mpi_ranks(tmp_path):
     """Lees–Edwards box, strain 3 (the tilt passes Lx/2 and flips), run through the MPI launch line with 2 ranks."""
     sc = catalogue.shear(0.63, "smoke")
