@@ -303,6 +303,11 @@ def certificate(runs: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: f
     return out
 
 
+def _n_samples(one) -> int:
+    """Sampled profiles stored for one start (rows of ``phi_s_samples`` with any finite value)."""
+    return int(np.any(np.isfinite(one.phi_s_samples.values), axis=-1).sum())
+
+
 def _json(d: dict) -> dict:
     return {k: (_json(v) if isinstance(v, dict) else (bool(v) if isinstance(v, np.bool_) else v)) for k, v in d.items()}
 
@@ -368,7 +373,9 @@ def certificate_rows(ds) -> list[dict]:
     -------
     list of dict
         ``phibar``, ``start``, ``h``, ``bulk_Phi``, ``slip``, ``slip_cg``, ``n_large``, ``rate_test`` (passed / failed / not run),
-        ``com_drift`` (d^s over the samples), ``u_drift_%`` (the mean velocity's change over the samples, % of
+        ``com_drift`` (d^s over the samples), ``com_99`` (the 99 % half-width of that drift: the smallest drift
+        the window can resolve; a slower relaxation passes, and only the other start's agreement catches it),
+        ``u_drift_%`` (the mean velocity's change over the samples, % of
         it), ``certified``, ``max_abs_delta_phi_s``, ``noise``, ``chi``.
     """
     import json
@@ -388,6 +395,7 @@ def certificate_rows(ds) -> list[dict]:
                          "n_large": float(one.n_large_ic),
                          "rate_test": "not run" if rt is None else ("passed" if rt["steady"] else "failed"),
                          "com_drift": np.nan if rt is None else rt["com_drift"],
+                         "com_99": np.nan if rt is None else _t99(_n_samples(one) - 2) * rt["com_noise"],
                          "u_drift_%": np.nan if rt is None else 100 * rt.get("u_drift", np.nan),
                          "certified": bool(cert.get("certified", False)),
                          "max_abs_delta_phi_s": cert.get("max_abs_delta_phi_s", np.nan),
