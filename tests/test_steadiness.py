@@ -174,3 +174,9 @@ def test_stopping_trials_refuse_unbounded_work():
         steadiness.stopping_trials(**R6_MODEL, reps=10**6)
     with pytest.raises(ValueError, match="samples"):
         steadiness.stopping_trials(**dict(R6_MODEL, t_end=1e7))
+    with pytest.raises(ValueError, match="every"):
+        steadiness.stopping_trials(**R6_MODEL, every=0.0)
+    with pytest.raises(ValueError, match="u needs tau"):
+        steadiness.stopping_trials(**dict(R6_MODEL, u=steadiness.Approach(94.6, 84.0, 0.0, 0.18)))
+    with pytest.raises(ValueError, match="t_end"):
+        steadiness.stopping_trials(**dict(R6_MODEL, t_end=0.0))

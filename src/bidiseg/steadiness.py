@@ -480,6 +480,15 @@ def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, eve
         Arrays over the trials: ``stopped`` (bool), ``t_stop`` (window end), ``u_drift`` (relative), ``z_drift``,
         ``z_left`` (NaN where the rule never stopped).
     """
+    if not every > 0:
+        raise ValueError(f"every must be > 0, got {every}")
+    for name, a in (("u", u), ("z", z)):
+        if not (a.tau > 0 and a.sigma >= 0):
+            raise ValueError(f"{name} needs tau > 0 and sigma >= 0, got tau = {a.tau}, sigma = {a.sigma}")
+    if not t_end >= t_0:
+        raise ValueError(f"t_end must be >= t_0, got {t_end} < {t_0}")
+    if (t_end - t_0) / every > 1000:
+        raise ValueError(f"t_0, t_end and every give more than 1000 samples ({(t_end - t_0) / every:.0f})")
     ts = t_0 + every * np.arange(int(np.floor((t_end - t_0) / every + 1e-9)) + 1)
     if not 1 <= reps <= 100_000:
         raise ValueError(f"reps must be within 1-100000, got {reps}")
