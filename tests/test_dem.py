@@ -155,7 +155,8 @@ def test_a_resampling_chute_judges_its_windows_under_two_mpi_ranks(tmp_path):
     assert st["steady_at"] == pytest.approx(sc.flow.settle_time + 40.0)  # absolute time: the detector fired at t_min
     w = st["sample_window"]
     assert st["samples"] > 4 and w["last"] == st["samples"] - 1 and w["first"] == st["samples"] - 4
-    assert w["steady"] or w["bound"]
+    assert w["bound"] == (not w["steady"])  # ended by a level window, or else by the bound, never by neither
+    assert w["steady"] or st["samples"] >= 6  # the bound (flow t = t_max + 4 x 10 = 100) is 60 units after t_min
     assert products.chute_profile(d).sizes["sample"] == 4  # the product is the judged window only
 
 

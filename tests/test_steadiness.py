@@ -131,6 +131,12 @@ def test_the_offline_stopping_rule_stops_where_the_worker_did():
     assert steadiness.first_level_window(R3_T, R3_Z) == 9
     with pytest.raises(ValueError, match="n must be"):
         steadiness.first_level_window(R3_T, R3_Z, n=3)
+    with pytest.raises(ValueError, match="one length"):
+        steadiness.first_level_window(R3_T, R3_Z, R3_U[:-1])
+    # over all 16 samples the centre of mass still rises: 0.09 +- 0.02 d^s per 100 time units (the cost page)
+    drift, se, _ = steadiness.com_drift(R3_T, R3_Z)
+    span = (R3_T[-1] - R3_T[0]) / 100
+    assert (round(drift / span, 2), round(se / span, 2)) == (0.09, 0.02) and drift > 5 * se
 
 
 # models of the two deep phibar = 0.5 runs' samples (exponential fits to their sample series; noise per sample)
@@ -146,14 +152,14 @@ def test_looking_after_every_sample_rarely_stops_on_a_velocity_drift_above_the_t
     by more than U_DRIFT_TOL in truth in < 2 % of trials, and every trial stops before the bound."""
     r = steadiness.stopping_trials(**model, reps=150, seed=2)
     assert r["stopped"].all()
-    assert np.mean(r["u_drift"] > steadiness.U_DRIFT_TOL) < 0.02
+    assert np.mean(abs(r["u_drift"]) > steadiness.U_DRIFT_TOL) < 0.02
     assert np.median(r["u_drift"]) > 0.003  # it does stop while the flow still accelerates a little (by design)
 
 
 def test_a_flow_too_noisy_or_still_accelerating_is_not_stopped():
     noisy = dict(R6_MODEL, u=steadiness.Approach(94.6, 84.0, 650.0, 3.0))  # 3 % noise: the drift cannot be bounded
     assert np.mean(steadiness.stopping_trials(**noisy, reps=100, seed=3)["stopped"]) < 0.05
-    linear = dict(R6_MODEL, u=steadiness.Approach(1e6, 84.0, 3e7, 0.18))  # +2.8 % per 900 time units, for ever
+    linear = dict(R6_MODEL, u=steadiness.Approach(1e6, 84.0, 3.8e8, 0.18))  # +2.35 per 900 time units (2.8 % at 84)
     assert not steadiness.stopping_trials(**linear, reps=50, seed=4)["stopped"].any()
 
 

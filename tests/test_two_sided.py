@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from bidiseg.dem import catalogue, products
 from bidiseg.dem.run import run_dir
@@ -258,7 +257,7 @@ def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypa
     # each start's resolution: the 99 % half-width of its centre-of-mass drift (t_99 for n - 2 dof x its noise)
     cert = json.loads(ds.attrs["steady_certificate"])["0.5"]["rate_tests"]
     n = int(np.isfinite(ds.phi_s_samples.sel(initial_condition="small_on_top").values[0]).any(axis=-1).sum())
-    assert rows[0]["com_99"] == pytest.approx(stats.t.ppf(0.995, n - 2) * cert["small_on_top"]["com_noise"])
+    assert n == 10 and rows[0]["com_99"] == pytest.approx(3.3554 * cert["small_on_top"]["com_noise"], rel=1e-4)
     monkeypatch.setattr(data, "archive_root", lambda: root)  # not the shipped archive, which holds deep runs
     empty = report.deep_tier("fig14")
     assert "not in the archive yet" in empty

@@ -413,7 +413,8 @@ def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | No
     t, z_com : ndarray
         Sample times and large-grain centre-of-mass heights, in order.
     u_mean : ndarray, optional
-        The samples' mean down-slope velocities.
+        The samples' mean down-slope velocities (a window with any NaN among them is judged on the centre of mass
+        alone, as :func:`drift_test` does).
     n : int
         Samples per window (>= 4).
 
@@ -425,6 +426,8 @@ def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | No
     if n < 4:
         raise ValueError(f"n must be >= 4 (a drift and its error), got {n}")
     t, z_com = np.asarray(t, float), np.asarray(z_com, float)
+    if z_com.shape != t.shape or (u_mean is not None and np.shape(u_mean) != t.shape):
+        raise ValueError("t, z_com and u_mean must be 1-d arrays of one length")
     for last in range(n - 1, len(t)):
         w = slice(last - n + 1, last + 1)
         if drift_test(t[w], z_com[w], None if u_mean is None else np.asarray(u_mean, float)[w])["steady"]:
@@ -477,8 +480,9 @@ def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, eve
     Returns
     -------
     dict
-        Arrays over the trials: ``stopped`` (bool), ``t_stop`` (window end), ``u_drift`` (relative), ``z_drift``,
-        ``z_left`` (NaN where the rule never stopped).
+        Arrays over the trials: ``stopped`` (bool), ``t_stop`` (window end), ``u_drift`` (signed, relative to the
+        window's mean velocity), ``u_left`` (how far the velocity still is from its steady value at the window's end,
+        relative to it), ``z_drift`` (d^s), ``z_left`` (d^s); NaN where the rule never stopped.
     """
     if not every > 0:
         raise ValueError(f"every must be > 0, got {every}")
@@ -496,7 +500,7 @@ def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, eve
         raise ValueError(f"t_0, t_end and every give {len(ts)} samples; need {n}-1000")
     rng = np.random.default_rng(seed)
     um, zm = u.mean(ts, t_0), z.mean(ts, t_0)
-    out = {k: np.full(reps, np.nan) for k in ("t_stop", "u_drift", "z_drift", "z_left")}
+    out = {k: np.full(reps, np.nan) for k in ("t_stop", "u_drift", "u_left", "z_drift", "z_left")}
     for r in range(reps):
         last = first_level_window(ts, zm + z.sigma * rng.standard_normal(len(ts)),
                                   um + u.sigma * rng.standard_normal(len(ts)), n)
@@ -505,6 +509,7 @@ def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, eve
         w = slice(last - n + 1, last + 1)
         out["t_stop"][r] = ts[last]
         out["u_drift"][r] = (um[w][-1] - um[w][0]) / np.mean(um[w])
+        out["u_left"][r] = abs(um[last] - u.x_inf) / abs(u.x_inf)
         out["z_drift"][r] = zm[w][-1] - zm[w][0]
         out["z_left"][r] = abs(zm[last] - z.x_inf)
     return {"stopped": np.isfinite(out["t_stop"])} | out

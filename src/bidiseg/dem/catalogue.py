@@ -27,8 +27,9 @@ __all__ = ["TIERS", "R3_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIM
 #: on 2026-12-16 (session 8): the deep R = 3, phibar = 0.5 small-on-top run's large-grain centre of mass approached
 #: its plateau with tau ~ 3400 (an exponential fit to t = 120-3080; R = 6, phibar = 0.5: tau ~ 600), which put the
 #: steady test (<= 0.05 d^l per 200-unit window) near t ~ 10^4, and the transient model with Table 1 puts phibar =
-#: 0.9 later than 0.5.  (That run then passed the test at t = 4520, its centre of mass level from t ~ 4000.)  The
-#: running run continued under the new key (:func:`bidiseg.dem.run.adopt`).
+#: 0.9 later than 0.5.  (That run then passed the test at t = 4520, its centre of mass level within the test's
+#: resolution from t ~ 4000; over its 16 samples, t = 4560-6040, it still rose 0.09 +- 0.02 d^s per 100 time units,
+#: measured in session 10.)  The running run continued under the new key (:func:`bidiseg.dem.run.adopt`).
 R3_T_MAX = 20000.0
 
 #: steady detection of the deep and paper chutes at R < 4 and R >= 4: the plateau test starts the sampling, which goes
