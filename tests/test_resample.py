@@ -148,6 +148,9 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
           "steady_at": 4520.0, "sample_window": win}
     row = run_status("r", sc, st)
     assert row["sample_window"] == win and row["t"] == 5720.0 and row["t_earliest"] == 5820.0
+    # what the cost page reads instead of parsing run names: the scene's R, phibar, start and the flow time
+    assert (row["R"], row["phibar"], row["initial_condition"]) == (3, 0.5, "small_on_top")
+    assert row["t_flow"] == 5720.0 - sc.flow.time_origin() == 5720.0 - sc.flow.settle_time
     from bidiseg.cli import _window_text
 
     assert _window_text(row) == "samples 2-11: mean u drifts +3.0 %, large COM +0.10 +- 0.30 d^s: sampling on"

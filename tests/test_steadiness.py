@@ -186,3 +186,26 @@ def test_stopping_trials_refuse_unbounded_work():
         steadiness.stopping_trials(**dict(R6_MODEL, u=steadiness.Approach(94.6, 84.0, 0.0, 0.18)))
     with pytest.raises(ValueError, match="t_end"):
         steadiness.stopping_trials(**dict(R6_MODEL, t_end=0.0))
+
+
+def test_the_shift_resolution_predicts_what_two_independent_starts_give():
+    """steadiness.shift_resolution judges a rigid shift from one start's samples (shared noise, chi^2 ~ 1 + chi_shift^2
+    for two starts); checked against the independent reference: two independently noisy sample sets, one shifted,
+    with noise correlated over the coarse-graining width (c = 2.4 d^s, as the deep profiles'): within 25 %."""
+    z = np.linspace(0, 100, 1001)
+    base = 0.5 + 0.45 * np.tanh((60 - z) / 8)  # a segregated profile: small grains below z ~ 60
+    kernel = np.exp(-0.5 * (np.arange(-60, 61) * 0.1 / 2.4) ** 2)
+    kernel /= np.sqrt(np.sum(kernel**2))
+
+    def noisy(shift):
+        noise = [np.convolve(rng.standard_normal(len(z) + 120), kernel, "valid") for _ in range(10)]
+        return np.interp(z - shift, z, base)[None, :] + 0.03 * np.array(noise)
+
+    rows = {r["shift"]: r for r in steadiness.shift_resolution(noisy(0.0), z, (0.0, 0.5, 1.0, 2.0, 3.0))}
+    assert rows[0.0]["chi_shift"] == 0 and rows[0.0]["certified"]  # the null: no shift, always certified
+    assert not rows[3.0]["certified"]
+    for dz in (0.5, 1.0, 2.0, 3.0):
+        chis = [steadiness.agreement(noisy(0.0), noisy(dz)).chi for _ in range(30)]
+        assert rows[dz]["chi_two_starts"] == pytest.approx(np.mean(chis), rel=0.25), dz
+    with pytest.raises(ValueError, match="samples must be"):
+        steadiness.shift_resolution(noisy(0.0)[:, :-1], z, (1.0,))

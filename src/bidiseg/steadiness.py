@@ -26,7 +26,7 @@ import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
-           "first_level_window", "Approach", "stopping_trials"]
+           "first_level_window", "Approach", "stopping_trials", "shift_resolution"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -513,3 +513,42 @@ def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, eve
         out["z_drift"][r] = zm[w][-1] - zm[w][0]
         out["z_left"][r] = abs(zm[last] - z.x_inf)
     return {"stopped": np.isfinite(out["t_stop"])} | out
+
+
+def shift_resolution(samples: np.ndarray, z: np.ndarray, shifts, k: float = K_SIGMA) -> list[dict]:
+    """How large a disagreement between two starts :func:`agreement` catches, from one start's own samples: its
+    sampled profiles against the same profiles moved up rigidly by each shift.
+
+    The two sets share their noise, so their chi is the shift's alone; two independent starts measured alike add
+    their noise, chi^2 ~ 1 + chi_shift^2, and are expected certified when that is <= k^2.  That holds when the
+    noise is correlated over more than the shift, as in coarse-grained profiles (width c): checked against
+    independent noisy pairs with c = 2.4 d^s, within 25 % (tests/test_steadiness.py); for white noise it overstates
+    chi.  A rigid shift stands in for a relaxing start's residue, which is a change of shape.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Sampled profiles (n_samples, n_z) on the heights ``z``.
+    z : ndarray
+        Heights (d^s), increasing.
+    shifts : iterable of float
+        Rigid shifts (d^s).
+    k : float
+        Standard errors that count as within the noise.
+
+    Returns
+    -------
+    list of dict
+        Per shift: ``shift``, ``max_abs_diff``, ``noise``, ``chi_shift``, ``chi_two_starts``, ``certified``.
+    """
+    s, z = np.asarray(samples, float), np.asarray(z, float)
+    if s.ndim != 2 or s.shape[1] != len(z):
+        raise ValueError(f"samples must be (n_samples, len(z)), got {s.shape} for {len(z)} heights")
+    rows = []
+    for dz in shifts:
+        moved = np.array([np.interp(z - dz, z, row, left=np.nan, right=np.nan) for row in s])
+        ag = agreement(s, moved, k)
+        chi_two = float(np.sqrt(1 + ag.chi**2))
+        rows.append({"shift": float(dz), "max_abs_diff": ag.max_abs_diff, "noise": ag.noise, "chi_shift": ag.chi,
+                     "chi_two_starts": chi_two, "certified": chi_two <= k})
+    return rows

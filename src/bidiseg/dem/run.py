@@ -71,7 +71,9 @@ def status(root: Path) -> list[dict]:
         ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
         or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
         end: steady at the next test, then its samples), ``resample`` (the scene's) and ``sample_window`` (a
-        resampled run's last judgement of its latest samples, or None).  A directory without a readable scene or state is
+        resampled run's last judgement of its latest samples, or None), the scene's ``R``, ``phibar`` and
+        ``initial_condition`` (None for a flow without one), and ``t_flow`` (``t`` from the flow's time origin, as
+        products count it).  A directory without a readable scene or state is
         listed with its ``stage`` as the reason.
     """
     rows = []
@@ -140,7 +142,10 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
             "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
             "steady_at": st.get("steady_at"), "steady_test": test,
             "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t),
-            "resample": sc.steady.resample, "sample_window": st.get("sample_window")}
+            "resample": sc.steady.resample, "sample_window": st.get("sample_window"),
+            "R": sc.particles.R, "phibar": sc.particles.phibar,
+            "initial_condition": getattr(sc.flow, "initial_condition", None),
+            "t_flow": None if t is None else t - sc.flow.time_origin()}
 
 
 def run_time_left(row: dict) -> tuple[float, float] | None:
