@@ -141,3 +141,35 @@ def test_a_resampling_run_is_checkpointed_without_the_samples_before_its_window(
     got = sorted(p.name for p in (out / run.name / "dumps").iterdir())
     assert got == [f"sample_{k:03d}.txt" for k in range(3, 13)]
     assert (run / "dumps" / "sample_000.txt").exists()  # the run directory keeps them
+
+
+@pytest.mark.parametrize("bound", [False, True])
+def test_a_finished_start_that_may_be_sampled_on_is_kept_until_it_can_not(tmp_path, bound):
+    """A deep start stopped by its rate test stays checkpointed (its pair may be sampled on,
+    bidiseg.steadiness.continuation), and continues from the checkpoint alone on a fresh machine; the null, one
+    stopped at its bound, is pruned as before."""
+    from dataclasses import replace
+
+    from bidiseg.dem import catalogue
+    from bidiseg.dem.run import adopt, run_dir
+
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    run = _fake_run(tmp_path / "runs", name=run_dir(sc, tmp_path / "runs").name, stage="sample")
+    (run / "scene.json").write_text(json.dumps(sc.spec(), indent=1, sort_keys=True))
+    checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    st = json.loads((run / "state.json").read_text())
+    st.update(stage="done", steady_at=4520.0, samples=2,
+              sample_window={"first": 0, "last": 1, "steady": not bound, "bound": bound})
+    (run / "state.json").write_text(json.dumps(st))
+    assert checkpoint.continuable(run) == (not bound)
+    written = checkpoint.save(tmp_path / "runs", tmp_path / "inflight")
+    man = json.loads((tmp_path / "inflight" / "MANIFEST.json").read_text())
+    if bound:
+        assert written == [] and man == {}
+        return
+    assert [p.name for p in written] == [f"{run.name}.tar.xz"] and man[run.name]["stage"] == "done"
+    assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []  # finished: not packed again
+    more = replace(sc, steady=replace(sc.steady, min_samples=12))
+    d = adopt(more, tmp_path / "fresh", inflight=tmp_path / "inflight")  # a fresh machine: nothing on disk
+    assert d == run_dir(more, tmp_path / "fresh")
+    assert json.loads((d / "state.json").read_text())["stage"] == "sample"

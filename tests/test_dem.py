@@ -160,6 +160,31 @@ def test_a_resampling_chute_judges_its_windows_under_two_mpi_ranks(tmp_path):
     assert products.chute_profile(d).sizes["sample"] == 4  # the product is the judged window only
 
 
+def test_a_finished_chute_is_sampled_on_under_more_samples(tmp_path):
+    """A pair sampled on (Steady.min_samples): a smoke chute that finished its 4 samples continues, under the key of
+    6 samples with resampling, from its restart (bidiseg.dem.run.adopt); the new samples continue the old ones'
+    time grid and the product is the last 4."""
+    from dataclasses import replace
+
+    sc = catalogue.catalogue("smoke")["chute_R3_phi0.5_th25"]
+    sc = replace(sc, steady=replace(sc.steady, rel_velocity=10.0, com=1e3, t_min=40.0, t_max=60.0),
+                 outputs=replace(sc.outputs, n_samples=4))
+    d0 = regenerate(sc, tmp_path, progress=False, max_seconds=600)
+    st0 = json.loads((d0 / "state.json").read_text())
+    assert st0["stage"] == "done" and st0["samples"] == 4 and st0["steady_at"] is not None
+    more = replace(sc, steady=replace(sc.steady, resample=True, min_samples=6))
+    d = regenerate(more, tmp_path, progress=False, max_seconds=600)
+    st = json.loads((d / "state.json").read_text())
+    assert not d0.exists() and st["stage"] == "done" and st["samples"] >= 6
+    assert (st["sample_window"]["first"], st["sample_window"]["last"]) == (st["samples"] - 4, st["samples"] - 1)
+    steps = [int((d / "dumps" / f"sample_{k:03d}.txt").read_text().split()[2]) for k in range(st["samples"])]
+    every = round(sc.outputs.sample_every / sc.contact.dt)
+    assert all(abs(b - a - every) <= every // 2 + 1 for a, b in zip(steps, steps[1:])), steps  # one grid, no gap
+    prov = json.loads((d / "provenance.json").read_text())
+    assert len(prov["launches"]) == 2 and prov["adopted"][0]["min_samples_to"] == 6
+    assert products.chute_profile(d).sizes["sample"] == 4
+
+
 def test_smoke_shear_box_loses_no_atoms_through_flips_under_two_mpi_ranks(tmp_path):
     """Lees–Edwards box, strain 3 (the tilt passes Lx/2 and flips), run through the MPI launch line with 2 ranks."""
     sc = catalogue.shear(0.63, "smoke")

@@ -177,3 +177,96 @@ def test_a_resampled_run_is_archived_from_its_window_only(tmp_path):
     ds = products.chute_profile(d)
     assert ds.sizes["sample"] == N
     np.testing.assert_allclose(ds.t_sample.values, all_t[2:])  # samples 2-11 (10, 11 repeat 0, 1)
+
+
+# -- a pair sampled on (Steady.min_samples, steadiness.continuation, catalogue.CONTINUED) --
+
+def _more(sc, m):
+    return replace(sc, steady=replace(sc.steady, min_samples=m))
+
+
+def test_min_samples_is_keyless_at_zero_checked_and_round_trips():
+    from bidiseg.dem.scene import Scene, Steady
+
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    assert "min_samples" not in sc.spec()["steady"]  # every existing key unchanged (tests/data/scene_keys.json)
+    more = _more(sc, 26)
+    assert more.spec()["steady"]["min_samples"] == 26 and more.key() != sc.key() and Scene.from_spec(more.spec()) == more
+    for bad in (-1, 1000, 2.5, True):
+        with pytest.raises(ValueError, match="min_samples"):
+            Steady(resample=True, min_samples=bad)
+    with pytest.raises(ValueError, match="needs steady.resample"):
+        Steady(min_samples=12)
+
+
+def test_min_samples_keeps_a_level_window_sampling_and_moves_the_bound(tmp_path):
+    sc = _more(_scene(t_max=1500.0), N + 3)
+    plain = _worker(tmp_path / "plain", _scene(t_max=1500.0), level, N)
+    assert plain.scene.flow.sampled_enough(plain)  # the null: without min_samples this window ends the run
+    assert not sc.flow.sampled_enough(_worker(tmp_path, sc, level, N))
+    assert not sc.flow.sampled_enough(_worker(tmp_path, sc, level, N + 2))
+    w = _worker(tmp_path, sc, level, N + 3)
+    assert sc.flow.sampled_enough(w) and (w.state["sample_window"]["first"], w.state["sample_window"]["last"]) == (3, 12)
+    # an accelerating run: the bound is t_max + min_samples x 100 = 2800, not 2500
+    acc = _worker(tmp_path / "acc", sc, accelerating, N + 3, t=sc.flow.settle_time + 2500.0)
+    assert not sc.flow.sampled_enough(acc)
+    assert sc.flow.expected_time(sc) == sc.flow.settle_time + 1500.0 + (N + 3) * 100.0
+
+
+def _stopped(root, sc, at_bound):
+    """A deep run that took 16 samples and stopped on samples 6-15, by its rate test or at its bound."""
+    d = _run(root, sc, "done", 4520.0, samples=16)
+    st = json.loads((d / "state.json").read_text())
+    st["sample_window"] = {"first": 6, "last": 15, "steady": not at_bound, "bound": at_bound}
+    (d / "state.json").write_text(json.dumps(st))
+    return d, st
+
+
+def test_a_run_stopped_by_its_rate_test_is_sampled_on_under_more_samples(tmp_path):
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    d, st = _stopped(tmp_path, sc, at_bound=False)
+    new = _more(sc, 26)
+    assert adopt(_more(sc, 0), tmp_path, inflight=tmp_path / "none") is None  # the same scene: nothing to continue
+    d2 = adopt(new, tmp_path, inflight=tmp_path / "none")
+    assert d2 == run_dir(new, tmp_path) and not d.exists()
+    st2 = json.loads((d2 / "state.json").read_text())
+    assert st2["stage"] == "sample" and st2["samples"] == 16 and st2["sample_window"] == st["sample_window"]
+    rec = json.loads((d2 / "provenance.json").read_text())["adopted"][0]
+    assert (rec["min_samples_from"], rec["min_samples_to"], rec["stage"]) == (0, 26, "done")
+    assert adopt(_more(sc, 20), tmp_path, inflight=tmp_path / "none") is None  # fewer samples never continue more
+
+
+def test_a_run_stopped_at_its_bound_is_not_sampled_on(tmp_path):
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    _stopped(tmp_path, sc, at_bound=True)
+    assert adopt(_more(sc, 26), tmp_path, inflight=tmp_path / "none") is None
+
+
+def _cert(certified):
+    return {"initial_conditions": ["large_on_top", "small_on_top"], "certified": certified}
+
+
+def test_continuation_samples_both_starts_of_an_uncertified_pair_on():
+    from bidiseg.steadiness import MAX_CONTINUATIONS, continuation
+
+    samples, free = {"small_on_top": 16, "large_on_top": 11}, {"small_on_top": False, "large_on_top": False}
+    assert continuation(_cert(True), samples, free) is None  # the null: a certified pair is left alone
+    assert continuation(_cert(False), samples, free) == {"small_on_top": 26, "large_on_top": 21}
+    with pytest.raises(ValueError, match="stopped at their bound"):
+        continuation(_cert(False), samples, {**free, "large_on_top": True})
+    with pytest.raises(ValueError, match="sampled on 3 times"):
+        continuation(_cert(False), samples, free, rounds=MAX_CONTINUATIONS)
+    with pytest.raises(ValueError, match="two starts"):
+        continuation(_cert(False), {"small_on_top": 16}, free)
+    with pytest.raises(ValueError, match="one start only"):
+        continuation({"initial_conditions": ["small_on_top"], "certified": False}, {"small_on_top": 16},
+                     {"small_on_top": False})
+
+
+def test_a_declared_continuation_rekeys_only_its_run(monkeypatch):
+    before = {k: s.key() for k, s in catalogue.catalogue("deep").items()}
+    monkeypatch.setitem(catalogue.CONTINUED, ("deep", "chute_R3_phi0.5_th25"), 26)
+    after = catalogue.catalogue("deep")
+    assert after["chute_R3_phi0.5_th25"].steady.min_samples == 26
+    assert {k for k, s in after.items() if s.key() != before[k]} == {"chute_R3_phi0.5_th25"}
+    assert catalogue.chute(3, 0.5, 25, "mini").steady.min_samples == 0  # per tier

@@ -125,6 +125,30 @@ def test_the_series_gate_reads_the_certificate(tmp_path):
     assert not ok and "large_on_top failed" in reason
 
 
+def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path):
+    """Each start's samples taken, the window its rule kept and the keys it continued are in the series; from them
+    and the failed certificate, bidiseg.steadiness.continuation gives both starts 10 more samples (the null, an
+    agreeing pair, none)."""
+    from bidiseg.steadiness import continuation
+
+    a = _fake_run(tmp_path, "small_on_top", seed=1)
+    st = json.loads((a / "state.json").read_text())
+    (a / "state.json").write_text(json.dumps({**st, "samples": N_SAMPLES, "sample_window": {
+        "first": 0, "last": N_SAMPLES - 1, "steady": True, "bound": False}}))
+    pairs = {"apart": _fake_run(tmp_path / "x", "large_on_top", large_lift=15.0, seed=2),
+             "agree": _fake_run(tmp_path / "y", "large_on_top", seed=2)}
+    for label, b in pairs.items():
+        ds = products.series([a, b])
+        win = json.loads(ds.attrs["sample_window"])[f"{PHIBAR:g}"]
+        assert win["small_on_top"] == {"samples_taken": N_SAMPLES, "first": 0, "last": N_SAMPLES - 1, "steady": True,
+                                       "bound": False}
+        assert win["large_on_top"] == {"samples_taken": 0}  # a fake run that never recorded its samples
+        assert json.loads(ds.attrs["adopted"])[f"{PHIBAR:g}"] == {"small_on_top": [], "large_on_top": []}
+        samples = {ic: w["samples_taken"] or N_SAMPLES for ic, w in win.items()}
+        more = continuation(_cert(ds), samples, {ic: bool(w.get("bound")) for ic, w in win.items()})
+        assert more == ({"small_on_top": N_SAMPLES + 10, "large_on_top": N_SAMPLES + 10} if label == "apart" else None)
+
+
 def test_two_sided_series_merge_phibar_by_phibar(tmp_path):
     """Archiving merges (never drops): a second phibar's pair joins the archived one, starts line up."""
     old = products.series([_fake_run(tmp_path, "small_on_top", seed=1), _fake_run(tmp_path, "large_on_top", seed=2)])

@@ -491,7 +491,8 @@ def main(argv: list[str] | None = None) -> int:
         p.set_defaults(func=fn)
         graph_parsers[name] = p
     _add_build_options(graph_parsers["build"])
-    ck = sub.add_parser("checkpoint", help="pack unfinished runs into data/inflight (save) or unpack them (restore)")
+    ck = sub.add_parser("checkpoint", help="pack unfinished runs (and finished starts that may be sampled on) into "
+                                            "data/inflight (save) or unpack them (restore)")
     ck.add_argument("action", choices=["save", "restore"])
     ck.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
     ck.add_argument("--to", default=None, help="checkpoint directory (default: data/inflight of the archive)")

@@ -26,7 +26,7 @@ import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
-           "first_level_window", "Approach", "stopping_trials", "shift_resolution"]
+           "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -401,6 +401,66 @@ def certificate_rows(ds) -> list[dict]:
                          "max_abs_delta_phi_s": cert.get("max_abs_delta_phi_s", np.nan),
                          "noise": cert.get("noise", np.nan), "chi": cert.get("chi", np.nan)})
     return rows
+
+
+#: the most times a pair is sampled on (:func:`continuation`) before it is reported not certified: 3 rounds of 10
+#: samples (at R = 3, ~1.3 core-hours per start and round, session 10's rates) bound what one pair can ask for
+MAX_CONTINUATIONS = 3
+
+
+def continuation(cert: dict, samples: dict[str, int], at_bound: dict[str, bool], rounds: int = 0,
+                 n: int = 10) -> dict[str, int] | None:
+    """How a pair whose certificate failed is sampled on: each start's ``steady.min_samples``.
+
+    One rule for every pair: when the two starts of a phibar are not certified (:func:`certificate`), both take
+    ``n`` more samples than they had and are judged again (the rate test on their last ``n`` samples, then the
+    agreement), at most :data:`MAX_CONTINUATIONS` times.  Why both and not only the one that looks unsteady: a
+    single start's rate test cannot see a slow relaxation (measured in session 10: a centre of mass relaxing with
+    tau = 4000 is stopped ~2.7 d^s from steady), so the evidence is the disagreement of two starts that approach the
+    steady state from either side, and which of them is further off is not known.  Not measured: how often the
+    repeated looks let two unsteady starts agree by chance.
+
+    Parameters
+    ----------
+    cert : dict
+        The pair's certificate (``steady_certificate`` of its phibar).
+    samples : dict
+        Initial condition -> samples the start has taken (``state.json`` ``samples``).
+    at_bound : dict
+        Initial condition -> whether the start stopped at its bound (``sample_window`` ``bound``, or a flow stage
+        ended by t_max).
+    rounds : int
+        Times the pair has been sampled on already.
+    n : int
+        Samples per round (the window, ``Outputs.n_samples``).
+
+    Returns
+    -------
+    dict or None
+        Initial condition -> ``min_samples``; None when the pair is certified.
+
+    Raises
+    ------
+    ValueError
+        If the starts do not match the certificate's, a start stopped at its bound (it is not steady by its own
+        test: raise its t_max instead), or the rounds are used up (report the pair not certified).
+    """
+    if cert.get("certified"):
+        return None
+    ics = sorted(cert.get("initial_conditions", []))
+    if len(ics) < 2:
+        raise ValueError(f"one start only ({ics}): the other has not been run, so there is no pair to sample on")
+    if sorted(samples) != ics or sorted(at_bound) != ics:
+        raise ValueError(f"samples and at_bound must name the certificate's two starts {ics}, got "
+                         f"{sorted(samples)} and {sorted(at_bound)}")
+    if bound := [ic for ic in ics if at_bound[ic]]:
+        raise ValueError(f"start(s) {bound} stopped at their bound, not by the rate test: not sampled on")
+    if not 0 <= rounds < MAX_CONTINUATIONS:
+        raise ValueError(f"rounds = {rounds}: the pair has been sampled on {MAX_CONTINUATIONS} times (the most); "
+                         "report it not certified")
+    if n < 4 or any(samples[ic] < n for ic in ics):
+        raise ValueError(f"each start needs >= n >= 4 samples, got n = {n}, samples {samples}")
+    return {ic: samples[ic] + n for ic in ics}
 
 
 def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None, n: int = 10) -> int | None:

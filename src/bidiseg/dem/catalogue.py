@@ -17,7 +17,7 @@ from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
 __all__ = ["TIERS", "R3_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
-           "DEEP_PRIORITY", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
+           "DEEP_PRIORITY", "CONTINUED", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
            "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
            "TC_PAIR_SEED_TWIN", "tc_pair",
            "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
@@ -82,6 +82,11 @@ DEEP_FLOW_TIME = {3: 5000.0, 6: 2000.0}
 
 #: the deep tier's priority runs (issue 13): either side of phi_n at both size ratios, each from both starts
 DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
+
+#: runs sampled on because their pair's certificate failed (:func:`bidiseg.steadiness.continuation`): (tier, scene
+#: name) -> ``steady.min_samples``.  Each entry re-keys its run; the run so far continues under the new key
+#: (:func:`bidiseg.dem.run.adopt`), its finished predecessor restored from data/inflight if not on disk.  None yet.
+CONTINUED: dict[tuple[str, str], int] = {}
 
 #: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains
 DEEP_BOXES = ((3, 2), (4, 2), (3, 3), (4, 3), (4, 4), (5, 4), (6, 4), (6, 5), (8, 5), (8, 6), (10, 6))
@@ -198,6 +203,9 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
     name = f"chute_R{_fmt(R)}_" + ("intruder" if phibar is None else f"phi{_fmt(phibar)}") + f"_th{_fmt(theta)}"
     if initial_condition == "large_on_top":
         name += "_largetop"
+    steady = t["steady"] if isinstance(t["steady"], S.Steady) else t["steady"][0 if R < 4 else 1]
+    if (tier, name) in CONTINUED:
+        steady = replace(steady, min_samples=CONTINUED[tier, name])
     return S.Scene(
         name=name,
         flow=S.InclinedPlane(theta=theta, Lx=Lx, Ly=Ly, settle_time=t["settle"], initial_surface_velocity=t.get("u0", 0.0),
@@ -207,7 +215,7 @@ def chute(R: float, phibar: float | None, theta: float, tier: str, seed: int = 1
                                 intruder=phibar is None),
         contact=S.Contact(t_c=t["t_c"]),
         outputs=S.Outputs(n_samples=n, sample_every=every, **outputs),
-        steady=t["steady"] if isinstance(t["steady"], S.Steady) else t["steady"][0 if R < 4 else 1],
+        steady=steady,
         tier=tier,
         seed=seed,
     )

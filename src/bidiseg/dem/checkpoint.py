@@ -4,7 +4,8 @@ A run directory (``RUNS/<scene>-<tier>-<key>/``) resumes from ``restart.bin`` + 
 Those live outside the repository; when the machine is not kept, a run that spans sessions would start again
 from t = 0.  :func:`save` packs each unfinished run into ``data/inflight/<run>.tar.xz`` (a consistent
 snapshot: the restart and the state of one and the same chunk) and records its SHA-256 in
-``data/inflight/MANIFEST.json`` (a resampling run's samples before its window are left out: never read again);
+``data/inflight/MANIFEST.json`` (a resampling run's samples before its window are left out: never read again; a
+finished start whose pair may yet be sampled on, :func:`continuable`, is kept too);
 :func:`restore` unpacks one, verified, into an empty run directory, which
 :func:`bidiseg.dem.run.regenerate` does by itself when the directory is missing.
 """
@@ -22,7 +23,8 @@ from pathlib import Path
 
 from ..cbook import sha256 as file_sha256
 
-__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek"]
+__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek",
+           "continuable"]
 
 #: the files a run resumes from (``placement.data`` is only needed for a fresh start)
 RESUME_FILES = ("scene.json", "provenance.json", "state.json", "restart.bin")
@@ -110,7 +112,8 @@ def _write_manifest(dest: Path, man: dict) -> None:
 def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]:
     """Checkpoint every unfinished run under ``runs`` into ``dest``; return the archives written.
 
-    With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed.
+    With ``prune``, the checkpoints of runs that have since finished (stage ``done`` under ``runs``) are removed,
+    except those that may yet be sampled on (:func:`continuable`): they are packed once more, finished, and kept.
     A run continued under a new key (:func:`bidiseg.dem.run.adopt`) replaces its predecessor's checkpoint, and a
     stale copy of that predecessor under ``runs`` is never checkpointed.  The manifest is written after each archive;
     checkpoints are removed only after the manifest no longer lists them.
@@ -144,10 +147,12 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
             drops.append(run.name)
             continue
         state = json.loads((run / "state.json").read_text())
-        if state.get("stage") == "done":
+        if state.get("stage") == "done" and not continuable(run, state):
             if prune:
                 drops += [run.name, *_adopted_from(run)]
             continue
+        if state.get("stage") == "done" and man.get(run.name, {}).get("stage") == "done":
+            continue  # kept finished, unchanged since
         if not (run / "restart.bin").exists():
             continue
         blobs = _snapshot(run)
@@ -169,6 +174,32 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     for name in set(drops) - set(man):
         (dest / f"{name}.tar.xz").unlink(missing_ok=True)
     return written
+
+
+def continuable(run: Path, state: dict | None = None) -> bool:
+    """Whether a finished run may yet be sampled on, so its checkpoint is kept (:func:`save`): a run of a two-sided
+    tier (both initial conditions, :data:`bidiseg.dem.catalogue.TIERS`) that resamples and stopped by its rate test,
+    not at its bound.  Its pair's certificate may fail, and then both starts continue under more samples
+    (:func:`bidiseg.steadiness.continuation`, :func:`bidiseg.dem.run.adopt`), on a fresh machine from here.
+
+    Parameters
+    ----------
+    run : Path
+        A run directory (its ``scene.json`` and ``state.json``).
+    state : dict, optional
+        Its state, if already read.
+
+    Returns
+    -------
+    bool
+    """
+    from .catalogue import TIERS
+    from .run import _bound_reached
+
+    spec = json.loads((run / "scene.json").read_text())
+    state = state if state is not None else json.loads((run / "state.json").read_text())
+    return (bool(TIERS.get(spec.get("tier"), {}).get("both_ics")) and bool(spec["steady"].get("resample"))
+            and state.get("stage") == "done" and not _bound_reached(state))
 
 
 def _adopted_from(run: Path) -> list[str]:

@@ -176,7 +176,7 @@ def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
     if t is None or st.get("stage") == "done":
         return None
     if st.get("stage") == "sample":  # resampling: one more sample at least once n are taken
-        return max(st["stage_start"] + o.n_samples * o.sample_every,
+        return max(st["stage_start"] + max(o.n_samples, s.min_samples) * o.sample_every,
                    t + o.sample_every if s.resample and st.get("samples", 0) >= o.n_samples else t)
     t0 = st.get("stage_start", 0.0)
     return max(t, t0 + max(s.t_min, 2 * s.window)) + o.n_samples * o.sample_every
@@ -223,8 +223,9 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[st
     tmp.replace(p)
 
 
-#: the detector fields a continuation may change (:func:`_continues`): neither enters a LAMMPS command
-_CONTINUABLE = ("t_max", "resample")
+#: the detector fields a continuation may raise (:func:`_continues`), with the value a spec without them holds (t_max
+#: is always there): none enters a LAMMPS command, each only moves the run's end later
+_CONTINUABLE = {"t_max": 0.0, "resample": False, "min_samples": 0}
 
 
 def _rest(spec: dict) -> dict:
@@ -232,12 +233,10 @@ def _rest(spec: dict) -> dict:
 
 
 def _continues(old: dict, new: dict) -> bool:
-    """Whether the run of spec ``old`` is, so far, the run of spec ``new``: they differ only by a smaller t_max
-    and/or by resampling turned on (:class:`bidiseg.dem.scene.Steady`), never the other way."""
-    so, sn = old["steady"], new["steady"]
-    r_old, r_new = bool(so.get("resample", False)), bool(sn.get("resample", False))
-    return (_rest(old) == _rest(new) and so["t_max"] <= sn["t_max"] and r_old <= r_new
-            and (so["t_max"] < sn["t_max"] or r_old < r_new))
+    """Whether the run of spec ``old`` is, so far, the run of spec ``new``: they differ only by a smaller t_max,
+    resampling turned on and/or a smaller min_samples (:class:`bidiseg.dem.scene.Steady`), never the other way."""
+    pairs = [(float(old["steady"].get(k, v)), float(new["steady"].get(k, v))) for k, v in _CONTINUABLE.items()]
+    return _rest(old) == _rest(new) and all(a <= b for a, b in pairs) and any(a < b for a, b in pairs)
 
 
 def _bound_reached(st: dict) -> bool:
@@ -300,10 +299,12 @@ def _record_adoption(d: Path, old_name: str, old: dict, st: dict, spec: dict) ->
             "samples": st.get("samples"), "t_max_from": old["steady"]["t_max"], "t_max_to": spec["steady"]["t_max"],
             "resample_from": bool(old["steady"].get("resample", False)),
             "resample_to": bool(spec["steady"].get("resample", False)),
+            "min_samples_from": old["steady"].get("min_samples", 0), "min_samples_to": spec["steady"].get("min_samples", 0),
             "when": datetime.datetime.now(datetime.UTC).isoformat()})
     writes = [(prov_p, json.dumps(prov, indent=1))]
-    if spec["steady"].get("resample") and st.get("stage") == "done" and "sample_window" not in st:
-        # finished by the old rule: the worker judges its last samples and goes on sampling if they are not level
+    if spec["steady"].get("resample") and st.get("stage") == "done":
+        # finished by the old rule: the worker judges its last samples on resuming and goes on sampling if they are
+        # not level, or if fewer than min_samples are taken (a pair sampled on, bidiseg.steadiness.continuation)
         writes.append((d / "state.json", json.dumps({**st, "stage": "sample"}, indent=1)))
     writes.append((d / "scene.json", json.dumps(spec, indent=1, sort_keys=True)))
     for path, text in writes:
@@ -313,13 +314,14 @@ def _record_adoption(d: Path, old_name: str, old: dict, st: dict, spec: dict) ->
 
 
 def adopt(scene: Scene, root: Path, inflight: Path | None = None) -> Path | None:
-    """Continue, as ``scene``, the run of a predecessor that differs from it only by a smaller ``steady.t_max`` and/or
-    by resampling turned on (``steady.resample``).
+    """Continue, as ``scene``, the run of a predecessor that differs from it only by a smaller ``steady.t_max``, by
+    resampling turned on (``steady.resample``) and/or by a smaller ``steady.min_samples``.
 
     Raising a run's bound changes its key but not its trajectory: the deck is the same (t_max enters no LAMMPS
-    command) and the worker decides when to stop only when the bound is reached.  Turning resampling on changes when
-    sampling stops, not what is run; a predecessor that finished by the old rule is set back to sampling (the worker
-    judges its last samples first).  So a run of the old key that has
+    command) and the worker decides when to stop only when the bound is reached.  Turning resampling on, or asking
+    for more samples (a pair sampled on, :func:`bidiseg.steadiness.continuation`), changes when sampling stops, not
+    what is run; a resampling predecessor that finished by the old rule is set back to sampling (the worker judges
+    its last samples first, and finishes at once if the new rule is met).  So a run of the old key that has
     not reached its bound (still settling or flowing, or gone on to sample because it was steady) is the new
     scene's run so far.  Under its lock (:mod:`.lock`), it is first renamed to the new run directory, then its
     ``scene.json`` is rewritten and the adoption recorded in its ``provenance.json`` (``adopted``: the old directory,

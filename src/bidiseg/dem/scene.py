@@ -161,6 +161,12 @@ class Steady:
     the mean velocity level over them, as the certificate's rate test asks), or its flow time reaches
     ``t_max + n_samples * sample_every``; the earlier samples are set aside (``state.json["sample_window"]``).
     Sampling does not change the trajectory, so this costs no more than the run needs.
+
+    ``min_samples`` (with ``resample``) keeps the sampling going until that many samples are taken, whatever the
+    last ``n_samples`` do, and moves the bound to ``t_max + max(n_samples, min_samples) * sample_every``: how a pair
+    whose two starts failed their certificate is sampled on (:data:`bidiseg.dem.catalogue.CONTINUED`,
+    :func:`bidiseg.steadiness.continuation`); the run of the smaller ``min_samples`` is this one's so far
+    (:func:`bidiseg.dem.run.adopt`).
     """
 
     window: float = 100.0
@@ -169,9 +175,17 @@ class Steady:
     t_min: float = 200.0
     t_max: float = 3000.0
     resample: bool = False
+    min_samples: int = 0
 
     #: fields added after runs were archived: left out of the spec (and so of the key) while they hold this default
-    keyless_defaults: ClassVar[dict[str, object]] = {"resample": False}
+    keyless_defaults: ClassVar[dict[str, object]] = {"resample": False, "min_samples": 0}
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.min_samples, int) or isinstance(self.min_samples, bool) or not 0 <= self.min_samples <= 999:
+            raise ValueError(f"steady.min_samples must be an integer in 0-999 (sample dumps hold three digits), "
+                             f"got {self.min_samples!r}")
+        if self.min_samples and not self.resample:
+            raise ValueError("steady.min_samples extends a resampling run's sampling: it needs steady.resample")
 
     def spec(self) -> dict:
         """The detector's fields as a dict, without the ``keyless_defaults`` that hold their default.

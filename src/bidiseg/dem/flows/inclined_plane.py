@@ -311,10 +311,11 @@ class InclinedPlane(Flow):
             w.progress(wall, n_flow * w.chunk / w.dt)
 
     def sampled_enough(self, worker: Worker) -> bool:
-        """Whether the sampling is over: ``n_samples`` taken, and with ``steady.resample`` the last ``n_samples``
-        level (:func:`bidiseg.steadiness.drift_test` on their dumps) or the flow time at its bound
-        (``t_max + n_samples * sample_every``).  Records ``state["sample_window"]``: the first and last sample
-        judged, the test's numbers and whether the bound ended it.
+        """Whether the sampling is over: ``n_samples`` taken (and ``steady.min_samples``), and with
+        ``steady.resample`` the last ``n_samples`` level (:func:`bidiseg.steadiness.drift_test` on their dumps) or
+        the flow time at its bound (``t_max + max(n_samples, min_samples) * sample_every``).  Records
+        ``state["sample_window"]``: the first and last sample judged, the test's numbers and whether the bound
+        ended it.
 
         Parameters
         ----------
@@ -330,7 +331,7 @@ class InclinedPlane(Flow):
 
         sc, st = worker.scene, worker.state
         o, n = sc.outputs, sc.outputs.n_samples
-        if st["samples"] < n:
+        if st["samples"] < max(n, sc.steady.min_samples):
             return False
         if not sc.steady.resample:
             return True
@@ -341,16 +342,17 @@ class InclinedPlane(Flow):
         first = st["samples"] - n
         t, u, z_com = sample_stats(worker.dir, sc, range(first, st["samples"]))
         test = steadiness.drift_test(t, z_com, u if sc.outputs.velocity else None)
-        bound = worker.time() - self.time_origin() >= sc.steady.t_max + n * o.sample_every - 1e-9
+        n_bound = max(n, sc.steady.min_samples)
+        bound = worker.time() - self.time_origin() >= sc.steady.t_max + n_bound * o.sample_every - 1e-9
         st["sample_window"] = {"first": first, "last": st["samples"] - 1,
                                **{k: float(v) for k, v in test.items() if k != "steady"},
                                "steady": test["steady"], "bound": bool(bound and not test["steady"])}
         return bool(test["steady"] or bound)
 
     def expected_time(self, scene: Scene) -> float:
-        """settle + t_max + sampling."""
+        """settle + t_max + sampling (at least ``steady.min_samples`` samples)."""
         o = scene.outputs
-        return self.settle_time + scene.steady.t_max + o.n_samples * o.sample_every
+        return self.settle_time + scene.steady.t_max + max(o.n_samples, scene.steady.min_samples) * o.sample_every
 
     # -- products --
     def time_origin(self) -> float:
