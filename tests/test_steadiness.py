@@ -209,3 +209,51 @@ def test_the_shift_resolution_predicts_what_two_independent_starts_give():
         assert rows[dz]["chi_two_starts"] == pytest.approx(np.mean(chis), rel=0.25), dz
     with pytest.raises(ValueError, match="samples must be"):
         steadiness.shift_resolution(noisy(0.0)[:, :-1], z, (1.0,))
+
+
+def _segregated_samples(n=10, seed=3):
+    """Ten coarse-grained-like sampled profiles of one steady state: small grains below z ~ 60, noise 0.03
+    correlated over c = 2.4 d^s."""
+    z = np.linspace(0, 100, 401)
+    base = 0.5 + 0.45 * np.tanh((60 - z) / 8)
+    kernel = np.exp(-0.5 * (np.arange(-30, 31) * 0.25 / 2.4) ** 2)
+    kernel /= np.sqrt(np.sum(kernel**2))
+    r = np.random.default_rng(seed)
+    return z, base[None, :] + 0.03 * np.array([np.convolve(r.standard_normal(len(z) + 60), kernel, "valid")
+                                                for _ in range(n)])
+
+
+def test_the_pair_rule_certifies_one_state_and_refuses_two():
+    """steadiness.pair_trials: two starts already at one steady state are certified at the first look (the
+    agreement's 2-sigma acceptance); the null, two starts at steady states 3 d^s apart, is never certified, however
+    often it is sampled on."""
+    from bidiseg.steadiness import Approach, pair_trials
+
+    z, smp = _segregated_samples()
+    one = Approach(60.0, 60.0, 1000.0, 0.3)
+    r = pair_trials(one, one, smp, z, 0.0, 4000.0, rounds=0, reps=100, seed=1)
+    assert r["certified"].mean() > 0.85 and np.all(r["gap"] == 0)
+    apart = pair_trials(one, Approach(63.0, 63.0, 1000.0, 0.3), smp, z, 0.0, 4000.0, rounds=3, reps=100, seed=1)
+    assert not apart["certified"].any() and np.all(apart["rounds"] == 3)
+
+
+def test_sampling_a_relaxing_pair_on_certifies_it_closer_to_steady():
+    """Two starts relaxing from either side (tau = 1500, 2 d^s each side) stop on their own windows still apart;
+    sampled on, they are certified, and nearer the steady state than at their first stop.  The mutation check: with
+    no rounds allowed, fewer are certified."""
+    from bidiseg.steadiness import Approach, pair_trials
+
+    z, smp = _segregated_samples()
+    lo, hi = Approach(60.0, 58.0, 1500.0, 0.3), Approach(60.0, 62.0, 1500.0, 0.3)
+    first = pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=0, reps=100, seed=2)
+    more = pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=3, reps=100, seed=2)
+    assert more["certified"].mean() > first["certified"].mean() + 0.3
+    assert np.nanmedian(more["worst_left"][more["certified"]]) < np.nanmedian(first["worst_left"])
+    with pytest.raises(ValueError, match="rounds"):
+        pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=4)
+    with pytest.raises(ValueError, match="reps"):
+        pair_trials(lo, hi, smp, z, 0.0, 6000.0, reps=0)
+    with pytest.raises(ValueError, match="samples"):
+        pair_trials(lo, hi, smp[:3], z, 0.0, 6000.0)
+    with pytest.raises(ValueError, match="1000"):
+        pair_trials(lo, hi, smp, z, 0.0, 2e5)

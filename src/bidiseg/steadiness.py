@@ -26,7 +26,8 @@ import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
-           "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS"]
+           "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
+           "pair_trials"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -463,7 +464,8 @@ def continuation(cert: dict, samples: dict[str, int], at_bound: dict[str, bool],
     return {ic: samples[ic] + n for ic in ics}
 
 
-def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None, n: int = 10) -> int | None:
+def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None, n: int = 10,
+                       min_samples: int = 0) -> int | None:
     """The resampling stopping rule applied offline to a whole sample series: judged after each new sample, as the
     worker does (:class:`bidiseg.dem.scene.Steady` ``resample``), the first window of the last ``n`` samples that
     passes :func:`drift_test`.
@@ -477,6 +479,8 @@ def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | No
         alone, as :func:`drift_test` does).
     n : int
         Samples per window (>= 4).
+    min_samples : int
+        No window ends before this many samples (``Steady.min_samples``: a start sampled on).
 
     Returns
     -------
@@ -488,7 +492,7 @@ def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | No
     t, z_com = np.asarray(t, float), np.asarray(z_com, float)
     if z_com.shape != t.shape or (u_mean is not None and np.shape(u_mean) != t.shape):
         raise ValueError("t, z_com and u_mean must be 1-d arrays of one length")
-    for last in range(n - 1, len(t)):
+    for last in range(max(n, min_samples) - 1, len(t)):
         w = slice(last - n + 1, last + 1)
         if drift_test(t[w], z_com[w], None if u_mean is None else np.asarray(u_mean, float)[w])["steady"]:
             return last
@@ -612,3 +616,95 @@ def shift_resolution(samples: np.ndarray, z: np.ndarray, shifts, k: float = K_SI
         rows.append({"shift": float(dz), "max_abs_diff": ag.max_abs_diff, "noise": ag.noise, "chi_shift": ag.chi,
                      "chi_two_starts": chi_two, "certified": chi_two <= k})
     return rows
+
+
+def _shifted(profile: np.ndarray, z: np.ndarray, dz: np.ndarray) -> np.ndarray:
+    """``profile`` moved up rigidly by each of ``dz`` (rows), NaN where it leaves the grid."""
+    return np.array([np.interp(z - d, z, profile, left=np.nan, right=np.nan) for d in dz])
+
+
+def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray, t_0: float, t_end: float,
+                n: int = 10, every: float = 100.0, rounds: int = MAX_CONTINUATIONS, reps: int = 200, seed: int = 0,
+                k: float = K_SIGMA) -> dict:
+    """The operating characteristic of the pair rule: two starts stopped each by the resampling rule
+    (:func:`first_level_window` on the centre of mass), judged by :func:`certificate`, and sampled on
+    (:func:`continuation`) while they are not certified, at most ``rounds`` times.
+
+    Each start's large-grain centre of mass follows its :class:`Approach` (fresh noise per trial); its profiles are
+    a measured steady profile (the mean of ``samples``) moved up rigidly by the centre of mass's true distance from
+    ``z_a.x_inf``, plus a residual of ``samples`` about their mean drawn at random (so the noise is correlated over
+    the coarse-graining width as measured; the ten residuals are shared by both starts' draws, which makes them
+    agree slightly more often than independent starts would).  The rigid shift stands in for a relaxing start's
+    residue, which is a change of shape.
+
+    Parameters
+    ----------
+    z_a, z_b : Approach
+        The two starts' centre of mass (d^s); a pair with different ``x_inf`` reached different states (a null).
+    samples : ndarray
+        Measured sampled profiles (n_samples >= 4, len(z)) of one start: the steady profile and its noise.
+    z : ndarray
+        Heights (d^s), increasing.
+    t_0, t_end : float
+        Times of the first sample and of the bound (the last sample).
+    n : int
+        Samples per window.
+    every : float
+        Time between samples.
+    rounds : int
+        The most times the pair is sampled on (0-:data:`MAX_CONTINUATIONS`).
+    reps : int
+        Trials, 1-10000.
+    seed : int
+        Seed of the noise.
+    k : float
+        Standard errors that count as within the noise.
+
+    Returns
+    -------
+    dict
+        Arrays over the trials: ``certified`` (bool), ``rounds`` (times sampled on), ``gap`` (the true distance
+        between the two starts' centres of mass at their windows' ends, d^s), ``mean_left`` (how far the mean of the
+        two still is from ``z_a.x_inf``, d^s) and ``worst_left`` (the further start's distance), each at the last
+        judgement; ``t_stop`` (the later window end; NaN where a start reached its bound).
+    """
+    s, z = np.asarray(samples, float), np.asarray(z, float)
+    if s.ndim != 2 or s.shape[1] != len(z) or s.shape[0] < 4:
+        raise ValueError(f"samples must be (>= 4, len(z)), got {s.shape} for {len(z)} heights")
+    if not 0 <= rounds <= MAX_CONTINUATIONS:
+        raise ValueError(f"rounds must be within 0-{MAX_CONTINUATIONS}, got {rounds}")
+    if not 1 <= reps <= 10_000:
+        raise ValueError(f"reps must be within 1-10000, got {reps}")
+    if not (every > 0 and t_end >= t_0 and n >= 4):
+        raise ValueError(f"need every > 0, t_end >= t_0 and n >= 4, got {every}, {t_0}-{t_end}, {n}")
+    if not n <= (t_end - t_0) / every + 1 <= 1000:
+        raise ValueError(f"t_0, t_end and every give {(t_end - t_0) / every + 1:.0f} samples; need {n}-1000")
+    for name, a in (("z_a", z_a), ("z_b", z_b)):
+        if not (a.tau > 0 and a.sigma >= 0):
+            raise ValueError(f"{name} needs tau > 0 and sigma >= 0, got tau = {a.tau}, sigma = {a.sigma}")
+    ts = t_0 + every * np.arange(int(np.floor((t_end - t_0) / every + 1e-9)) + 1)
+    steady, resid = s.mean(axis=0), s - s.mean(axis=0)
+    true = {"a": z_a.mean(ts, t_0), "b": z_b.mean(ts, t_0)}
+    sig = {"a": z_a.sigma, "b": z_b.sigma}
+    rng = np.random.default_rng(seed)
+    out = {key: np.full(reps, np.nan) for key in ("rounds", "gap", "mean_left", "worst_left", "t_stop")}
+    certified = np.zeros(reps, bool)
+    for r in range(reps):
+        zc = {i: true[i] + sig[i] * rng.standard_normal(len(ts)) for i in true}
+        prof = {i: _shifted(steady, z, true[i] - z_a.x_inf) + resid[rng.integers(len(resid), size=len(ts))] for i in true}
+        need = {i: 0 for i in true}
+        for rnd in range(rounds + 1):
+            last = {i: first_level_window(ts, zc[i], None, n, need[i]) for i in true}
+            out["rounds"][r] = rnd
+            if any(v is None for v in last.values()):
+                break  # a start reached its bound: not sampled on
+            w = {i: slice(last[i] - n + 1, last[i] + 1) for i in true}
+            cert = certificate({i: (prof[i][w[i]], ts[w[i]], zc[i][w[i]]) for i in true}, k=k)
+            d = {i: true[i][last[i]] - z_a.x_inf for i in true}
+            out["gap"][r], out["mean_left"][r] = abs(d["a"] - d["b"]), abs(d["a"] + d["b"]) / 2
+            out["worst_left"][r], out["t_stop"][r] = max(abs(d["a"]), abs(d["b"])), ts[max(last.values())]
+            if cert["certified"]:
+                certified[r] = True
+                break
+            need = {i: last[i] + 1 + n for i in true}  # continuation: n more samples than each start had
+    return {"certified": certified} | out
