@@ -125,10 +125,11 @@ def test_the_series_gate_reads_the_certificate(tmp_path):
     assert not ok and "large_on_top failed" in reason
 
 
-def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path):
+def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path, monkeypatch, capsys):
     """Each start's samples taken, the window its rule kept and the keys it continued are in the series; from them
     and the failed certificate, bidiseg.steadiness.continuation gives both starts 10 more samples (the null, an
     agreeing pair, none)."""
+    from bidiseg import cli, steadiness
     from bidiseg.steadiness import continuation
 
     a = _fake_run(tmp_path, "small_on_top", seed=1)
@@ -138,15 +139,33 @@ def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path):
     pairs = {"apart": _fake_run(tmp_path / "x", "large_on_top", large_lift=15.0, seed=2),
              "agree": _fake_run(tmp_path / "y", "large_on_top", seed=2)}
     for label, b in pairs.items():
+        st_b = json.loads((b / "state.json").read_text())
+        (b / "state.json").write_text(json.dumps({**st_b, "samples": N_SAMPLES}))  # no window: it did not resample
         ds = products.series([a, b])
         win = json.loads(ds.attrs["sample_window"])[f"{PHIBAR:g}"]
         assert win["small_on_top"] == {"samples_taken": N_SAMPLES, "first": 0, "last": N_SAMPLES - 1, "steady": True,
                                        "bound": False}
-        assert win["large_on_top"] == {"samples_taken": 0}  # a fake run that never recorded its samples
+        assert win["large_on_top"] == {"samples_taken": N_SAMPLES}
         assert json.loads(ds.attrs["adopted"])[f"{PHIBAR:g}"] == {"small_on_top": [], "large_on_top": []}
-        samples = {ic: w["samples_taken"] or N_SAMPLES for ic, w in win.items()}
+        samples = {ic: w["samples_taken"] for ic, w in win.items()}
         more = continuation(_cert(ds), samples, {ic: bool(w.get("bound")) for ic, w in win.items()})
         assert more == ({"small_on_top": N_SAMPLES + 10, "large_on_top": N_SAMPLES + 10} if label == "apart" else None)
+        (row,) = steadiness.continuation_rows(ds)  # the same, as the cost page and `bidiseg certify` read it
+        assert row["certified"] == (label == "agree") and row["rounds"] == 0
+        assert row["min_samples"] == ({"chute_R3_phi0.5_th25": 20, "chute_R3_phi0.5_th25_largetop": 20}
+                                      if label == "apart" else {})
+        if label == "apart":
+            (tmp_path / "arch" / "deep").mkdir(parents=True)
+            ds.to_netcdf(tmp_path / "arch" / "deep" / "profiles_R3_theta25.nc")
+            monkeypatch.setenv("BIDISEG_ARCHIVE", str(tmp_path / "arch"))
+            assert cli.main(["certify", "--tier", "deep"]) == 0
+            out = capsys.readouterr().out
+            assert "phibar 0.5: NOT certified" in out
+            assert "catalogue.CONTINUED['deep', 'chute_R3_phi0.5_th25_largetop'] = 20" in out
+            done = [{"min_samples_from": 10 * k, "min_samples_to": 10 * k + 10} for k in range(3)]
+            ds.attrs["adopted"] = json.dumps({f"{PHIBAR:g}": {"small_on_top": done, "large_on_top": []}})
+            (row,) = steadiness.continuation_rows(ds)  # the rounds are used up: reported, not sampled on again
+            assert row["rounds"] == 3 and "sampled on 3 times" in row["note"] and row["min_samples"] == {}
 
 
 def test_two_sided_series_merge_phibar_by_phibar(tmp_path):

@@ -196,6 +196,30 @@ def _archive(a: argparse.Namespace) -> int:
     return 0
 
 
+def _certify(a: argparse.Namespace) -> int:
+    """``certify``: each archived two-sided phibar's certificate and what the pair rule asks of it."""
+    import xarray as xr
+
+    from . import data, steadiness
+
+    files = sorted((data.archive_root() / a.tier).glob("profiles_*.nc"))
+    n = 0
+    for f in files:
+        with xr.open_dataset(f) as ds:
+            if "initial_condition" not in ds.dims:
+                continue
+            rows = steadiness.continuation_rows(ds)
+        for row in rows:
+            n += 1
+            print(f"{f.name} phibar {row['phibar']:g}: {'certified' if row['certified'] else 'NOT certified'}, "
+                  f"sampled on {row['rounds']} time(s): {row['note']}")
+            for name, m in row["min_samples"].items():
+                print(f"    catalogue.CONTINUED[{a.tier!r}, {name!r}] = {m}")
+    if not n:
+        print(f"no two-sided profiles series archived at tier {a.tier}")
+    return 0
+
+
 def _claims(a: argparse.Namespace) -> int:
     from . import claims
 
@@ -508,6 +532,10 @@ def main(argv: list[str] | None = None) -> int:
     ar.add_argument("--tier", default="mini", choices=TIER_NAMES, help="fidelity tier (default: mini)")
     ar.add_argument("--runs", default="runs", help="directory holding the run directories (default: runs)")
     ar.set_defaults(func=_archive)
+    ce = sub.add_parser("certify", help="each archived two-sided phibar's steady certificate, and the min_samples "
+                                        "to declare if its pair is to be sampled on")
+    ce.add_argument("--tier", default="deep", choices=TIER_NAMES, help="fidelity tier (default: deep)")
+    ce.set_defaults(func=_certify)
     cl = sub.add_parser("claims", help="the claims ledger: a verdict on each claim of the paper from one tier's data")
     cl.add_argument("--tier", default="mini", choices=TIER_NAMES, help="whose data to judge (default: mini, the shipped archive)")
     cl.add_argument("--json", action="store_true", help="a JSON list of verdicts (id, figure, claim, status, ...)")

@@ -27,7 +27,7 @@ import numpy as np
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
-           "pair_trials"]
+           "pair_trials", "continuation_rows"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -462,6 +462,50 @@ def continuation(cert: dict, samples: dict[str, int], at_bound: dict[str, bool],
     if n < 4 or any(samples[ic] < n for ic in ics):
         raise ValueError(f"each start needs >= n >= 4 samples, got n = {n}, samples {samples}")
     return {ic: samples[ic] + n for ic in ics}
+
+
+def continuation_rows(ds) -> list[dict]:
+    """What :func:`continuation` asks of each phibar of a two-sided profiles series, from what the series records.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series with an ``initial_condition`` dimension (:func:`bidiseg.dem.products.two_sided_series`).
+
+    Returns
+    -------
+    list of dict
+        Per phibar: ``phibar``, ``certified``, ``rounds`` (times its starts were sampled on, from ``adopted``),
+        ``min_samples`` (scene name -> the ``steady.min_samples`` to declare in
+        :data:`bidiseg.dem.catalogue.CONTINUED`; empty when certified or not continued) and ``note`` (why not, when
+        not).
+    """
+    import json
+
+    certs = json.loads(ds.attrs.get("steady_certificate", "{}"))
+    wins, scenes = json.loads(ds.attrs.get("sample_window", "{}")), json.loads(ds.attrs.get("scene", "{}"))
+    adopted = json.loads(ds.attrs.get("adopted", "{}"))
+    rows = []
+    for pb, cert in certs.items():
+        ics = cert.get("initial_conditions", [])
+        win = {ic: w for ic, w in (wins.get(pb) or {}).items() if w}
+        rounds = max([sum(a.get("min_samples_to", 0) > a.get("min_samples_from", 0) for a in (ad or []))
+                      for ad in (adopted.get(pb) or {}).values()] or [0])
+        row = {"phibar": float(pb), "certified": bool(cert.get("certified")), "rounds": int(rounds), "min_samples": {},
+               "note": ""}
+        if len(ics) > 1 and sorted(win) != sorted(ics):
+            row["note"] = "no record of the samples taken (archived before they were kept)"
+        else:
+            try:
+                more = continuation(cert, {ic: w["samples_taken"] for ic, w in win.items()},
+                                    {ic: bool(w.get("bound")) for ic, w in win.items()}, rounds=rounds)
+                row["min_samples"] = {} if more is None else {
+                    scenes[pb][ic].rsplit("-", 1)[0]: m for ic, m in more.items()}
+                row["note"] = "certified" if more is None else "sample both starts on"
+            except ValueError as err:
+                row["note"] = f"not by this rule: {err}"
+        rows.append(row)
+    return rows
 
 
 def first_level_window(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None, n: int = 10,
