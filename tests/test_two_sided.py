@@ -230,6 +230,35 @@ def test_archiving_a_deep_series_counts_each_start(tmp_path):
     assert not graph.plan_needs([need], "deep", root, runs)[0].present
 
 
+def test_the_second_start_replaces_its_archived_first_start_even_when_they_disagree(tmp_path):
+    """Archiving a pair whose first start is already archived: the pair (more of the same runs) replaces it, so an
+    uncertified pair is on record as such (it was once kept out, which left the archive showing one start and
+    `bidiseg certify` no pair to sample on)."""
+    from bidiseg import data, graph
+
+    runs, root = tmp_path / "runs", tmp_path / "archive"
+    root.mkdir()
+    _fake_run(runs, "small_on_top", seed=1)
+    graph.archive_finished("deep", runs, root)
+    _fake_run(runs, "large_on_top", large_lift=15.0, seed=2)
+    log = graph.archive_finished("deep", runs, root)
+    assert any("phibar 0.5: replaced" in line for line in log), log
+    ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
+    cert = _cert(ds)
+    assert cert["initial_conditions"] == ["large_on_top", "small_on_top"] and not cert["certified"]
+
+
+def test_a_new_run_extends_an_archived_one_only_as_the_same_run_or_its_continuation():
+    old = {"scene": {"small_on_top": "chute_x-aaaa"}}
+    both = {"small_on_top": "chute_x-aaaa", "large_on_top": "chute_x_largetop-cccc"}
+    assert products.extends(old, {"scene": both})
+    assert not products.extends(old, {"scene": {"small_on_top": "chute_x-bbbb"}})  # the null: a re-run
+    assert not products.extends(old, {"scene": {"large_on_top": "chute_x_largetop-cccc"}})  # the start is gone
+    cont = {"scene": {"small_on_top": "chute_x-bbbb"}, "adopted": {"small_on_top": [{"from": "chute_x-deep-aaaa"}]}}
+    assert products.extends(old, cont)
+    assert not products.extends({"scene": "chute_x-aaaa"}, {"scene": both})  # a one-sided series: the gate decides
+
+
 def test_fits_leave_out_exactly_the_runs_the_steady_gate_refuses(tmp_path):
     """One criterion for every run: a series with per-sample data is fitted to its certified phibar only; a series
     without them falls back to the registered deviations and says it is ungated."""

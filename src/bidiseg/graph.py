@@ -699,7 +699,8 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
 
     A series is merged into the one archived (:func:`bidiseg.dem.products.merge_series`): a new run replaces an
     archived one only when it passes the steady gate (:func:`bidiseg.steadiness.series_gate`; the cgscan of the
-    same runs follows the profiles' decision).  When anything was
+    same runs follows the profiles' decision), or when it carries the archived runs further (a second start, or a
+    pair sampled on: :func:`bidiseg.dem.products.extends`).  When anything was
     stored, the tier's fits are refitted (:func:`store_fits`).
 
     Parameters
@@ -772,7 +773,9 @@ def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: d
     if need.dataset == "profiles":  # one criterion for every run: the steady gate on its own samples
         from . import steadiness
 
-        merged, log = products.merge_series(old, ds, replace_if=lambda pb, run: steadiness.series_gate(ds, pb)[0])
+        old_runs = products._per_run(old)
+        merged, log = products.merge_series(old, ds, replace_if=lambda pb, run: steadiness.series_gate(ds, pb)[0] or (
+            products.extends(old_runs.get(f"{pb:g}", {}), run)))
         taken = {float(pb) for pb in ds.phibar.values if not any(
             ln.startswith(f"phibar {pb:g}: kept") for ln in log)}
         replaced[rs] = taken

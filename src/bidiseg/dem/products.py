@@ -18,7 +18,7 @@ from .. import __version__, coarse, dumps, paper
 from .scene import Scene
 from .species import Species
 
-__all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS",
+__all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS", "extends",
            "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "sample_stats", "flow_quality",
            "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
@@ -1003,6 +1003,34 @@ def _legacy_slip(ds: xr.Dataset) -> xr.Dataset:
     if "slip_ic" in ds.data_vars:
         out = out.assign(slip_cg_ic=ds["slip_ic"], slip_ic=ds["slip_ic"] * np.nan)
     return out
+
+
+def extends(old_run: dict, new_run: dict) -> bool:
+    """Whether a phibar's new runs carry its archived runs further: every archived start is among the new ones,
+    as the same run (scene key) or continued under a new key (its ``adopted`` records name the archived key).  A
+    second start added, or a pair sampled on (:func:`bidiseg.steadiness.continuation`), is more of the same runs,
+    so it replaces the archived phibar whatever its certificate says; a re-run is judged by the steady gate.
+
+    Parameters
+    ----------
+    old_run, new_run : dict
+        The per-run attributes of the phibar in the archived and the new series (:data:`PER_RUN_DICTS`).
+
+    Returns
+    -------
+    bool
+    """
+    old_sc, new_sc = old_run.get("scene"), new_run.get("scene")
+    if not (isinstance(old_sc, dict) and isinstance(new_sc, dict) and any(old_sc.values())):
+        return False
+    adopted = new_run.get("adopted") if isinstance(new_run.get("adopted"), dict) else {}
+
+    def key(name: str) -> str:
+        return name.rsplit("-", 1)[-1]
+
+    return all(new_sc.get(ic) and (key(new_sc[ic]) == key(name)
+                                   or key(name) in {key(a["from"]) for a in adopted.get(ic) or []})
+               for ic, name in old_sc.items() if name)
 
 
 def merge_series(old: xr.Dataset, new: xr.Dataset, replace_if=None) -> tuple[xr.Dataset, list[str]]:
