@@ -98,10 +98,11 @@ def test_a_run_with_a_live_worker_is_not_moved(tmp_path):
 
 
 def test_every_rekeyed_scene_is_a_continuation_of_its_frozen_key():
-    """A frozen key may change only by raising t_max and/or turning resampling on (tests/data/scene_rekeys.json): the
-    old key is recomputed from the scene now with the old detector, and the old spec is one adopt continues, so the
-    archived or running run of that key is adopted, never orphaned."""
-    from bidiseg.dem.run import _continues
+    """A frozen key may change only by raising t_max, turning resampling on and/or raising min_samples (a pair
+    sampled on, catalogue.CONTINUED) (tests/data/scene_rekeys.json): the old key is recomputed from the scene now
+    with the old detector, and the old spec is one adopt continues, so the archived or running run of that key is
+    adopted, never orphaned."""
+    from bidiseg.dem.run import _CONTINUABLE, _continues
 
     frozen = json.loads((Path(__file__).parent / "data" / "scene_keys.json").read_text())
     for tier, rekeyed in json.loads(REKEYS.read_text())["rekeys"].items():
@@ -109,7 +110,7 @@ def test_every_rekeyed_scene_is_a_continuation_of_its_frozen_key():
         for name, r in rekeyed.items():
             sc = cat[name]
             assert sc.key() == r["to"] and frozen[tier][name] == r["from"], (tier, name)
-            assert set(r["steady_from"]) <= {"t_max", "resample"}, (tier, name)
+            assert set(r["steady_from"]) <= set(_CONTINUABLE), (tier, name)
             was = replace(sc, steady=replace(sc.steady, **r["steady_from"]))
             assert was.key() == r["from"] and _continues(was.spec(), sc.spec()), (tier, name)
 

@@ -173,3 +173,40 @@ def test_a_finished_start_that_may_be_sampled_on_is_kept_until_it_can_not(tmp_pa
     d = adopt(more, tmp_path / "fresh", inflight=tmp_path / "inflight")  # a fresh machine: nothing on disk
     assert d == run_dir(more, tmp_path / "fresh")
     assert json.loads((d / "state.json").read_text())["stage"] == "sample"
+
+
+def test_a_finished_start_is_let_go_once_its_pair_is_certified_or_its_rounds_are_used_up(tmp_path, monkeypatch):
+    import xarray as xr
+
+    from bidiseg.dem import catalogue
+    from bidiseg.dem.run import run_dir
+
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    run = _fake_run(tmp_path / "runs", name=run_dir(sc, tmp_path / "runs").name, stage="done")
+    (run / "scene.json").write_text(json.dumps(sc.spec(), indent=1, sort_keys=True))
+    st = json.loads((run / "state.json").read_text())
+    st.update(steady_at=4520.0, sample_window={"first": 0, "last": 1, "steady": True, "bound": False})
+    (run / "state.json").write_text(json.dumps(st))
+    monkeypatch.setenv("BIDISEG_ARCHIVE", str(tmp_path / "archive"))
+    assert checkpoint.continuable(run)  # nothing archived yet
+    (tmp_path / "archive" / "deep").mkdir(parents=True)
+
+    def archive(certified, key):
+        xr.Dataset(attrs={"steady_certificate": json.dumps({"0.5": {"certified": certified}}),
+                          "scene": json.dumps({"0.5": {"small_on_top": f"{sc.name}-{key}"}})}).to_netcdf(
+            tmp_path / "archive" / "deep" / "profiles_R3_theta25.nc")
+
+    archive(False, sc.key())
+    assert checkpoint.continuable(run)  # its pair failed: it may be sampled on
+    archive(True, "0" * 16)
+    assert checkpoint.continuable(run)  # the null: another run of the phibar certified, not this one
+    archive(True, sc.key())
+    assert not checkpoint.continuable(run)
+    archive(False, sc.key())
+    prov = {"launches": [], "adopted": [{"from": f"{sc.name}-deep-{k:016d}", "min_samples_from": 10 * k,
+                                         "min_samples_to": 10 * k + 10} for k in range(3)]}
+    (run / "provenance.json").write_text(json.dumps(prov))
+    assert not checkpoint.continuable(run)  # sampled on MAX_CONTINUATIONS times
+    (run / "scene.json").write_text("{")
+    assert not checkpoint.continuable(run)  # unreadable: not kept, and save does not fail on it
+    assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []

@@ -156,6 +156,9 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     assert _window_text(row) == "samples 2-11: mean u drifts +3.0 %, large COM +0.10 +- 0.30 d^s: sampling on"
     row["sample_window"] = {**win, "last": 10}  # sample 11 taken, not yet judged
     assert _window_text(row).startswith("samples 2-10:")
+    cont = run_status("r", _more(sc, 26), {**st, "sample_window": {**win, "steady": True}})
+    assert _window_text(cont).endswith("level (judged last; sampling on to 26 samples)")  # not yet judged again
+    assert cont["t_earliest"] == 4520.0 + 26 * 100.0
     fewest, most = run_time_left(row)
     assert most > 10 * fewest  # the end is open: up to the bound
     plain = run_status("r", replace(sc, steady=replace(sc.steady, resample=False)), {**st, "samples": 8})
@@ -234,6 +237,27 @@ def test_a_run_stopped_by_its_rate_test_is_sampled_on_under_more_samples(tmp_pat
     rec = json.loads((d2 / "provenance.json").read_text())["adopted"][0]
     assert (rec["min_samples_from"], rec["min_samples_to"], rec["stage"]) == (0, 26, "done")
     assert adopt(_more(sc, 20), tmp_path, inflight=tmp_path / "none") is None  # fewer samples never continue more
+
+
+def test_a_finished_resampled_run_rekeyed_by_its_bound_only_is_set_back_to_sampling(tmp_path):
+    """Adoption sets any finished resampling run back to sampling (the worker judges it on resuming and finishes at
+    once when the rule is met: checked by sampled_enough on the same samples)."""
+    sc = catalogue.chute(3, 0.5, 25, "deep")
+    d, st = _stopped(tmp_path, sc, at_bound=False)
+    higher = replace(sc, steady=replace(sc.steady, t_max=sc.steady.t_max + 1000.0))
+    d2 = adopt(higher, tmp_path, inflight=tmp_path / "none")
+    assert json.loads((d2 / "state.json").read_text())["stage"] == "sample"
+    w = _worker(tmp_path / "w", higher, level, 16)
+    assert higher.flow.sampled_enough(w)  # the same rule on level samples: done again at once
+
+
+def test_a_declared_continuation_with_nothing_to_continue_is_not_started_from_scratch(tmp_path, monkeypatch):
+    from bidiseg.dem.run import regenerate
+
+    monkeypatch.setenv("BIDISEG_INFLIGHT", str(tmp_path / "inflight"))
+    with pytest.raises(RuntimeError, match="declared to be sampled on .* not started from t = 0"):
+        regenerate(_more(catalogue.chute(3, 0.5, 25, "deep"), 26), tmp_path / "runs", progress=False)
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
 
 
 def test_a_run_stopped_at_its_bound_is_not_sampled_on(tmp_path):

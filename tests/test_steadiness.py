@@ -231,29 +231,73 @@ def test_the_pair_rule_certifies_one_state_and_refuses_two():
 
     z, smp = _segregated_samples()
     one = Approach(60.0, 60.0, 1000.0, 0.3)
-    r = pair_trials(one, one, smp, z, 0.0, 4000.0, rounds=0, reps=100, seed=1)
-    assert r["certified"].mean() > 0.85 and np.all(r["gap"] == 0)
-    apart = pair_trials(one, Approach(63.0, 63.0, 1000.0, 0.3), smp, z, 0.0, 4000.0, rounds=3, reps=100, seed=1)
-    assert not apart["certified"].any() and np.all(apart["rounds"] == 3)
+    r = pair_trials(one, one, smp, z, 0.0, 4000.0, 2.4, rounds=0, reps=100, seed=1)
+    assert r["certified"].mean() > 0.85 and not r["bound"].any()
+    apart = pair_trials(one, Approach(63.0, 63.0, 1000.0, 0.3), smp, z, 0.0, 4000.0, 2.4, rounds=3, reps=100, seed=1)
+    assert not apart["certified"].any() and np.all(apart["rounds"] == 3) and np.allclose(apart["gap"], 3.0)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 7])
+def test_the_pair_model_certifies_as_often_as_independent_noisy_pairs(seed):
+    """The independent reference for pair_trials' noise model: two sets of ten profiles with fresh noise correlated
+    over c = 2.4 d^s, one moved rigidly by 0, 1 and 1.5 d^s, judged by the certificate, against pair_trials built
+    from one such set of ten samples: the rates of certifying agree within 0.15."""
+    from bidiseg.steadiness import Approach, pair_trials
+
+    z, smp = _segregated_samples(seed=seed)
+    base = 0.5 + 0.45 * np.tanh((60 - z) / 8)
+    kernel = np.exp(-0.5 * (np.arange(-30, 31) * 0.25 / 2.4) ** 2)
+    kernel /= np.sqrt(np.sum(kernel**2))
+    rng = np.random.default_rng(5)
+
+    def noisy(shift):
+        noise = [np.convolve(rng.standard_normal(len(z) + 60), kernel, "valid") for _ in range(10)]
+        return np.interp(z - shift, z, base)[None, :] + 0.03 * np.array(noise)
+
+    t = np.arange(10) * 100.0
+    for dz in (0.0, 1.0, 1.5):
+        ref = np.mean([steadiness.certificate({"a": (noisy(0.0), t, 60 + 0.3 * rng.standard_normal(10)),
+                                               "b": (noisy(dz), t, 60 + dz + 0.3 * rng.standard_normal(10))})["certified"]
+                       for _ in range(200)])
+        got = pair_trials(Approach(60.0, 60.0, 1e3, 0.3), Approach(60 + dz, 60 + dz, 1e3, 0.3), smp, z, 0.0, 900.0, 2.4,
+                          rounds=0, reps=200, seed=1)["certified"].mean()
+        assert abs(got - ref) <= 0.15, (dz, got, ref)
 
 
 def test_sampling_a_relaxing_pair_on_certifies_it_closer_to_steady():
     """Two starts relaxing from either side (tau = 1500, 2 d^s each side) stop on their own windows still apart;
     sampled on, they are certified, and nearer the steady state than at their first stop.  The mutation check: with
-    no rounds allowed, fewer are certified."""
+    no rounds allowed, fewer are certified.  With a velocity still rising on both, each start stops later (as the
+    worker's rule does) and nearer steady."""
     from bidiseg.steadiness import Approach, pair_trials
 
     z, smp = _segregated_samples()
     lo, hi = Approach(60.0, 58.0, 1500.0, 0.3), Approach(60.0, 62.0, 1500.0, 0.3)
-    first = pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=0, reps=100, seed=2)
-    more = pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=3, reps=100, seed=2)
+    first = pair_trials(lo, hi, smp, z, 0.0, 6000.0, 2.4, rounds=0, reps=100, seed=2)
+    more = pair_trials(lo, hi, smp, z, 0.0, 6000.0, 2.4, rounds=3, reps=100, seed=2)
     assert more["certified"].mean() > first["certified"].mean() + 0.3
     assert np.nanmedian(more["worst_left"][more["certified"]]) < np.nanmedian(first["worst_left"])
-    with pytest.raises(ValueError, match="rounds"):
-        pair_trials(lo, hi, smp, z, 0.0, 6000.0, rounds=4)
-    with pytest.raises(ValueError, match="reps"):
-        pair_trials(lo, hi, smp, z, 0.0, 6000.0, reps=0)
+    u = Approach(100.0, 90.0, 1500.0, 0.2)
+    slow = pair_trials(lo, hi, smp, z, 0.0, 6000.0, 2.4, u_a=u, u_b=u, rounds=0, reps=100, seed=2)
+    assert np.nanmedian(slow["t_stop"]) > np.nanmedian(first["t_stop"]) + 500
+    assert np.nanmedian(slow["worst_left"]) < np.nanmedian(first["worst_left"])
+    for kw, match in (({"rounds": 4}, "rounds"), ({"reps": 0}, "reps"), ({"u_a": u}, "both starts"),
+                      ({"t_end": 2e5}, "1000")):
+        with pytest.raises(ValueError, match=match):
+            pair_trials(lo, hi, smp, z, 0.0, kw.pop("t_end", 6000.0), 2.4, **kw)
     with pytest.raises(ValueError, match="samples"):
-        pair_trials(lo, hi, smp[:3], z, 0.0, 6000.0)
-    with pytest.raises(ValueError, match="1000"):
-        pair_trials(lo, hi, smp, z, 0.0, 2e5)
+        pair_trials(lo, hi, smp[:3], z, 0.0, 6000.0, 2.4)
+    with pytest.raises(ValueError, match="c > 0"):
+        pair_trials(lo, hi, smp, z, 0.0, 6000.0, 0.0)
+
+
+def test_a_pair_whose_start_reaches_its_bound_is_not_certified_and_its_bound_moves_with_min_samples():
+    from bidiseg.steadiness import Approach, pair_trials
+
+    z, smp = _segregated_samples()
+    lo, hi = Approach(60.0, 58.0, 1500.0, 0.3), Approach(60.0, 62.0, 1500.0, 0.3)
+    never = Approach(1e6, 90.0, 3e8, 0.2)  # accelerating ~3 % per 10-sample window for ever: never level
+    r = pair_trials(lo, hi, smp, z, 0.0, 3000.0, 2.4, u_a=never, u_b=never, rounds=3, reps=20, seed=2)
+    assert r["bound"].all() and not r["certified"].any() and np.isnan(r["t_stop"]).all()
+    more = pair_trials(lo, hi, smp, z, 0.0, 1500.0, 2.4, rounds=3, reps=50, seed=2)  # sampled on past t_end
+    assert np.nanmax(more["t_stop"]) > 1500.0

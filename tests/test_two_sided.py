@@ -143,9 +143,9 @@ def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path, monkeypa
         (b / "state.json").write_text(json.dumps({**st_b, "samples": N_SAMPLES}))  # no window: it did not resample
         ds = products.series([a, b])
         win = json.loads(ds.attrs["sample_window"])[f"{PHIBAR:g}"]
-        assert win["small_on_top"] == {"samples_taken": N_SAMPLES, "first": 0, "last": N_SAMPLES - 1, "steady": True,
-                                       "bound": False}
-        assert win["large_on_top"] == {"samples_taken": N_SAMPLES}
+        assert win["small_on_top"] == {"samples_taken": N_SAMPLES, "steady_at": 500.0, "first": 0, "last": N_SAMPLES - 1,
+                                       "steady": True, "bound": False}
+        assert win["large_on_top"] == {"samples_taken": N_SAMPLES, "steady_at": 500.0}
         assert json.loads(ds.attrs["adopted"])[f"{PHIBAR:g}"] == {"small_on_top": [], "large_on_top": []}
         samples = {ic: w["samples_taken"] for ic, w in win.items()}
         more = continuation(_cert(ds), samples, {ic: bool(w.get("bound")) for ic, w in win.items()})
@@ -162,6 +162,12 @@ def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path, monkeypa
             out = capsys.readouterr().out
             assert "phibar 0.5: NOT certified" in out
             assert "catalogue.CONTINUED['deep', 'chute_R3_phi0.5_th25_largetop'] = 20" in out
+            flow_bound = json.loads(ds.attrs["sample_window"])
+            flow_bound[f"{PHIBAR:g}"]["large_on_top"]["steady_at"] = None  # its flow stage ended at t_max
+            ds.attrs["sample_window"] = json.dumps(flow_bound)
+            (row,) = steadiness.continuation_rows(ds)  # such a start cannot be adopted: not sampled on
+            assert row["min_samples"] == {} and "stopped at their bound" in row["note"]
+            ds.attrs["sample_window"] = json.dumps({f"{PHIBAR:g}": win})
             done = [{"min_samples_from": 10 * k, "min_samples_to": 10 * k + 10} for k in range(3)]
             ds.attrs["adopted"] = json.dumps({f"{PHIBAR:g}": {"small_on_top": done, "large_on_top": []}})
             (row,) = steadiness.continuation_rows(ds)  # the rounds are used up: reported, not sampled on again

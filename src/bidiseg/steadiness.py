@@ -418,8 +418,8 @@ def continuation(cert: dict, samples: dict[str, int], at_bound: dict[str, bool],
     agreement), at most :data:`MAX_CONTINUATIONS` times.  Why both and not only the one that looks unsteady: a
     single start's rate test cannot see a slow relaxation (measured in session 10: a centre of mass relaxing with
     tau = 4000 is stopped ~2.7 d^s from steady), so the evidence is the disagreement of two starts that approach the
-    steady state from either side, and which of them is further off is not known.  Not measured: how often the
-    repeated looks let two unsteady starts agree by chance.
+    steady state from either side, and which of them is further off is not known.  How often the repeated looks
+    let two unsteady starts agree: :func:`pair_trials` (the cost page).
 
     Parameters
     ----------
@@ -455,13 +455,21 @@ def continuation(cert: dict, samples: dict[str, int], at_bound: dict[str, bool],
         raise ValueError(f"samples and at_bound must name the certificate's two starts {ics}, got "
                          f"{sorted(samples)} and {sorted(at_bound)}")
     if bound := [ic for ic in ics if at_bound[ic]]:
-        raise ValueError(f"start(s) {bound} stopped at their bound, not by the rate test: not sampled on")
+        raise ValueError(f"start(s) {bound} stopped at their bound, not by the rate test: not sampled on (a run at "
+                         "its bound cannot be continued; only a new run with a larger t_max, from t = 0, goes further)")
     if not 0 <= rounds < MAX_CONTINUATIONS:
         raise ValueError(f"rounds = {rounds}: the pair has been sampled on {MAX_CONTINUATIONS} times (the most); "
                          "report it not certified")
     if n < 4 or any(samples[ic] < n for ic in ics):
         raise ValueError(f"each start needs >= n >= 4 samples, got n = {n}, samples {samples}")
     return {ic: samples[ic] + n for ic in ics}
+
+
+def _at_bound(window: dict) -> bool:
+    """Whether a start's recorded window (a series' ``sample_window``) says it stopped at its bound: its sampling
+    ended there, or its flow stage ended at t_max (``steady_at`` None); either way it cannot be continued
+    (:func:`bidiseg.dem.run.adopt`)."""
+    return bool(window.get("bound")) or ("steady_at" in window and window["steady_at"] is None)
 
 
 def continuation_rows(ds) -> list[dict]:
@@ -498,7 +506,7 @@ def continuation_rows(ds) -> list[dict]:
         else:
             try:
                 more = continuation(cert, {ic: w["samples_taken"] for ic, w in win.items()},
-                                    {ic: bool(w.get("bound")) for ic, w in win.items()}, rounds=rounds)
+                                    {ic: _at_bound(w) for ic, w in win.items()}, rounds=rounds)
                 row["min_samples"] = {} if more is None else {
                     scenes[pb][ic].rsplit("-", 1)[0]: m for ic, m in more.items()}
                 row["note"] = "certified" if more is None else "sample both starts on"
@@ -667,19 +675,34 @@ def _shifted(profile: np.ndarray, z: np.ndarray, dz: np.ndarray) -> np.ndarray:
     return np.array([np.interp(z - d, z, profile, left=np.nan, right=np.nan) for d in dz])
 
 
-def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray, t_0: float, t_end: float,
-                n: int = 10, every: float = 100.0, rounds: int = MAX_CONTINUATIONS, reps: int = 200, seed: int = 0,
-                k: float = K_SIGMA) -> dict:
-    """The operating characteristic of the pair rule: two starts stopped each by the resampling rule
-    (:func:`first_level_window` on the centre of mass), judged by :func:`certificate`, and sampled on
-    (:func:`continuation`) while they are not certified, at most ``rounds`` times.
+def _cg_noise(rng: np.random.Generator, rows: int, sd: np.ndarray, dz: float, c: float) -> np.ndarray:
+    """``rows`` noise profiles with standard deviation ``sd`` per height, correlated as coarse-grained fields of
+    width ``c`` are: white noise smoothed by the Gaussian of (B1) (standard deviation c), scaled to unit variance."""
+    from scipy.ndimage import gaussian_filter1d
 
-    Each start's large-grain centre of mass follows its :class:`Approach` (fresh noise per trial); its profiles are
-    a measured steady profile (the mean of ``samples``) moved up rigidly by the centre of mass's true distance from
-    ``z_a.x_inf``, plus a residual of ``samples`` about their mean drawn at random (so the noise is correlated over
-    the coarse-graining width as measured; the ten residuals are shared by both starts' draws, which makes them
-    agree slightly more often than independent starts would).  The rigid shift stands in for a relaxing start's
-    residue, which is a change of shape.
+    unit = gaussian_filter1d(np.eye(1, 8 * int(np.ceil(c / dz)) + 1, 4 * int(np.ceil(c / dz)))[0], c / dz,
+                             mode="constant")
+    smooth = gaussian_filter1d(rng.standard_normal((rows, len(sd))), c / dz, axis=1, mode="reflect")
+    return smooth / np.sqrt(np.sum(unit**2)) * sd
+
+
+def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray, t_0: float, t_end: float,
+                c: float, u_a: Approach | None = None, u_b: Approach | None = None, n: int = 10, every: float = 100.0,
+                rounds: int = MAX_CONTINUATIONS, reps: int = 200, seed: int = 0, k: float = K_SIGMA) -> dict:
+    """The operating characteristic of the pair rule: two starts stopped each by the resampling rule
+    (:func:`first_level_window`: the centre of mass and, given ``u_a`` and ``u_b``, the mean velocity, as the worker
+    does), judged by :func:`certificate`, and sampled on (:func:`continuation`) while they are not certified, at most
+    ``rounds`` times.
+
+    Each start's large-grain centre of mass (and velocity) follows its :class:`Approach` with fresh noise per trial;
+    its profiles are a measured steady profile (the mean of ``samples``) moved up rigidly by the centre of mass's
+    true distance from ``z_a.x_inf``, plus fresh noise with the spread of ``samples`` at each height (smoothed over
+    4 c), correlated over the coarse-graining width ``c`` (:func:`_cg_noise`).  Against independent noisy pairs
+    (tests/test_steadiness.py) its rate of certifying pairs 1 and 1.5 d^s apart is within ~0.15, either way
+    depending on the ten samples (the spread is estimated from them, as it is for the real starts).  The rigid
+    shift stands in for a relaxing start's residue, which is a change of shape; the spread of a window that still
+    drifts includes its drift.  As in the worker, a start's bound moves with its ``min_samples``: the last sample
+    it may take is at ``t_end`` plus the samples it was asked for beyond ``n``.
 
     Parameters
     ----------
@@ -690,7 +713,11 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
     z : ndarray
         Heights (d^s), increasing.
     t_0, t_end : float
-        Times of the first sample and of the bound (the last sample).
+        Times of the first sample and of the bound (the last sample a start not sampled on may take).
+    c : float
+        Coarse-graining width of the profiles (d^s), > 0.
+    u_a, u_b : Approach, optional
+        The two starts' mean down-slope velocity; both or neither.
     n : int
         Samples per window.
     every : float
@@ -707,10 +734,11 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
     Returns
     -------
     dict
-        Arrays over the trials: ``certified`` (bool), ``rounds`` (times sampled on), ``gap`` (the true distance
-        between the two starts' centres of mass at their windows' ends, d^s), ``mean_left`` (how far the mean of the
-        two still is from ``z_a.x_inf``, d^s) and ``worst_left`` (the further start's distance), each at the last
-        judgement; ``t_stop`` (the later window end; NaN where a start reached its bound).
+        Arrays over the trials: ``certified`` (bool), ``bound`` (a start reached its bound: not certified),
+        ``rounds`` (times sampled on), and at the last judgement ``gap`` (the true distance between the two starts'
+        centres of mass at their windows' ends, d^s), ``mean_left`` (how far the mean of the two still is from
+        ``z_a.x_inf``), ``worst_left`` (the further start's distance) and ``t_stop`` (the later window end); NaN where
+        the pair was never judged.
     """
     s, z = np.asarray(samples, float), np.asarray(z, float)
     if s.ndim != 2 or s.shape[1] != len(z) or s.shape[0] < 4:
@@ -721,34 +749,52 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
         raise ValueError(f"reps must be within 1-10000, got {reps}")
     if not (every > 0 and t_end >= t_0 and n >= 4):
         raise ValueError(f"need every > 0, t_end >= t_0 and n >= 4, got {every}, {t_0}-{t_end}, {n}")
-    if not n <= (t_end - t_0) / every + 1 <= 1000:
-        raise ValueError(f"t_0, t_end and every give {(t_end - t_0) / every + 1:.0f} samples; need {n}-1000")
-    for name, a in (("z_a", z_a), ("z_b", z_b)):
-        if not (a.tau > 0 and a.sigma >= 0):
-            raise ValueError(f"{name} needs tau > 0 and sigma >= 0, got tau = {a.tau}, sigma = {a.sigma}")
-    ts = t_0 + every * np.arange(int(np.floor((t_end - t_0) / every + 1e-9)) + 1)
-    steady, resid = s.mean(axis=0), s - s.mean(axis=0)
-    true = {"a": z_a.mean(ts, t_0), "b": z_b.mean(ts, t_0)}
-    sig = {"a": z_a.sigma, "b": z_b.sigma}
+    n_base = int(np.floor((t_end - t_0) / every + 1e-9)) + 1  # samples up to the bound of a start not sampled on
+    n_all = n_base + (rounds + 1) * n  # room for the bound to move with min_samples
+    if not n <= n_base or n_all > 1000:
+        raise ValueError(f"t_0, t_end and every give {n_base} samples (+ {(rounds + 1) * n} for sampling on); "
+                         f"need {n} to 1000 in all")
+    dz = np.diff(z)
+    if not (c > 0 and len(z) > 1 and np.allclose(dz, dz[0]) and dz[0] > 0):
+        raise ValueError(f"need c > 0 and a uniform, increasing z, got c = {c}")
+    if (u_a is None) != (u_b is None):
+        raise ValueError("give both starts' velocity models (u_a, u_b) or neither")
+    models = {"a": (z_a, u_a), "b": (z_b, u_b)}
+    for name, (zm, um) in models.items():
+        for a in (zm, um):
+            if a is not None and not (a.tau > 0 and a.sigma >= 0):
+                raise ValueError(f"start {name} needs tau > 0 and sigma >= 0, got tau = {a.tau}, sigma = {a.sigma}")
+    ts = t_0 + every * np.arange(n_all)
+    from scipy.ndimage import gaussian_filter1d
+
+    # the noise's spread per height, smoothed over 4 c: ten samples fix it only to ~+-25 % per coarse-grained cell
+    steady, sd = s.mean(axis=0), np.sqrt(gaussian_filter1d(s.var(axis=0, ddof=1), 4 * c / dz[0], mode="nearest"))
+    true = {i: zm.mean(ts, t_0) for i, (zm, _) in models.items()}
+    vel = {i: None if um is None else um.mean(ts, t_0) for i, (_, um) in models.items()}
     rng = np.random.default_rng(seed)
-    out = {key: np.full(reps, np.nan) for key in ("rounds", "gap", "mean_left", "worst_left", "t_stop")}
-    certified = np.zeros(reps, bool)
+    out = {key: np.full(reps, np.nan) for key in ("gap", "mean_left", "worst_left", "t_stop")}
+    certified, at_bound, n_rounds = np.zeros(reps, bool), np.zeros(reps, bool), np.zeros(reps, int)
     for r in range(reps):
-        zc = {i: true[i] + sig[i] * rng.standard_normal(len(ts)) for i in true}
-        prof = {i: _shifted(steady, z, true[i] - z_a.x_inf) + resid[rng.integers(len(resid), size=len(ts))] for i in true}
-        need = {i: 0 for i in true}
+        zc = {i: true[i] + models[i][0].sigma * rng.standard_normal(n_all) for i in models}
+        uc = {i: None if vel[i] is None else vel[i] + models[i][1].sigma * rng.standard_normal(n_all) for i in models}
+        prof = {i: _shifted(steady, z, true[i] - z_a.x_inf) + _cg_noise(rng, n_all, sd, dz[0], c) for i in models}
+        need = {i: 0 for i in models}
         for rnd in range(rounds + 1):
-            last = {i: first_level_window(ts, zc[i], None, n, need[i]) for i in true}
-            out["rounds"][r] = rnd
+            limit = {i: n_base + max(0, need[i] - n) for i in models}  # samples up to the start's bound
+            last = {i: first_level_window(ts[:limit[i]], zc[i][:limit[i]],
+                                          None if uc[i] is None else uc[i][:limit[i]], n, need[i]) for i in models}
             if any(v is None for v in last.values()):
-                break  # a start reached its bound: not sampled on
-            w = {i: slice(last[i] - n + 1, last[i] + 1) for i in true}
-            cert = certificate({i: (prof[i][w[i]], ts[w[i]], zc[i][w[i]]) for i in true}, k=k)
-            d = {i: true[i][last[i]] - z_a.x_inf for i in true}
+                at_bound[r] = True  # a start reached its bound: not sampled on, not certified
+                break
+            w = {i: slice(last[i] - n + 1, last[i] + 1) for i in models}
+            cert = certificate({i: (prof[i][w[i]], ts[w[i]], zc[i][w[i]]) + (() if uc[i] is None else (uc[i][w[i]],))
+                                for i in models}, k=k)
+            d = {i: true[i][last[i]] - z_a.x_inf for i in models}
             out["gap"][r], out["mean_left"][r] = abs(d["a"] - d["b"]), abs(d["a"] + d["b"]) / 2
             out["worst_left"][r], out["t_stop"][r] = max(abs(d["a"]), abs(d["b"])), ts[max(last.values())]
-            if cert["certified"]:
-                certified[r] = True
+            n_rounds[r] = rnd
+            if cert["certified"] or rnd == rounds:
+                certified[r] = cert["certified"]
                 break
-            need = {i: last[i] + 1 + n for i in true}  # continuation: n more samples than each start had
-    return {"certified": certified} | out
+            need = {i: last[i] + 1 + n for i in models}  # continuation: n more samples than each start had
+    return {"certified": certified, "bound": at_bound, "rounds": n_rounds} | out

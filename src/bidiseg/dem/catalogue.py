@@ -85,7 +85,10 @@ DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
 
 #: runs sampled on because their pair's certificate failed (:func:`bidiseg.steadiness.continuation`): (tier, scene
 #: name) -> ``steady.min_samples``.  Each entry re-keys its run; the run so far continues under the new key
-#: (:func:`bidiseg.dem.run.adopt`), its finished predecessor restored from data/inflight if not on disk.  None yet.
+#: (:func:`bidiseg.dem.run.adopt`), its finished predecessor restored from data/inflight if not on disk.  Declaring
+#: one: the entries `bidiseg certify` prints, and each re-key registered in tests/data/scene_rekeys.json (``from``
+#: the frozen key, ``to`` the new one, ``steady_from`` the frozen key's detector fields that differ, now with
+#: ``"min_samples": 0``).  None yet.
 CONTINUED: dict[tuple[str, str], int] = {}
 
 #: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains

@@ -179,13 +179,15 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
 def continuable(run: Path, state: dict | None = None) -> bool:
     """Whether a finished run may yet be sampled on, so its checkpoint is kept (:func:`save`): a run of a two-sided
     tier (both initial conditions, :data:`bidiseg.dem.catalogue.TIERS`) that resamples and stopped by its rate test,
-    not at its bound.  Its pair's certificate may fail, and then both starts continue under more samples
-    (:func:`bidiseg.steadiness.continuation`, :func:`bidiseg.dem.run.adopt`), on a fresh machine from here.
+    not at its bound, whose pair is not certified in the archive and has rounds of sampling on left
+    (:data:`bidiseg.steadiness.MAX_CONTINUATIONS`).  If its pair's certificate fails, both starts continue under
+    more samples (:func:`bidiseg.steadiness.continuation`, :func:`bidiseg.dem.run.adopt`), on a fresh machine from
+    here.  A run whose files cannot be read is not.
 
     Parameters
     ----------
     run : Path
-        A run directory (its ``scene.json`` and ``state.json``).
+        A run directory (its ``scene.json``, ``state.json`` and ``provenance.json``).
     state : dict, optional
         Its state, if already read.
 
@@ -193,13 +195,39 @@ def continuable(run: Path, state: dict | None = None) -> bool:
     -------
     bool
     """
+    from ..steadiness import MAX_CONTINUATIONS
     from .catalogue import TIERS
     from .run import _bound_reached
 
-    spec = json.loads((run / "scene.json").read_text())
-    state = state if state is not None else json.loads((run / "state.json").read_text())
-    return (bool(TIERS.get(spec.get("tier"), {}).get("both_ics")) and bool(spec["steady"].get("resample"))
-            and state.get("stage") == "done" and not _bound_reached(state))
+    try:
+        spec = json.loads((run / "scene.json").read_text())
+        state = state if state is not None else json.loads((run / "state.json").read_text())
+        if not (bool(TIERS.get(spec.get("tier"), {}).get("both_ics")) and bool(spec["steady"].get("resample"))
+                and state.get("stage") == "done" and not _bound_reached(state)):
+            return False
+        prov = json.loads((run / "provenance.json").read_text()) if (run / "provenance.json").exists() else {}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return False
+    rounds = sum(a.get("min_samples_to", 0) > a.get("min_samples_from", 0) for a in prov.get("adopted", []))
+    return rounds < MAX_CONTINUATIONS and not _certified_in_archive(spec, run.name)
+
+
+def _certified_in_archive(spec: dict, name: str) -> bool:
+    """Whether the archived profiles series of a run's (R, theta) certifies its phibar with this very run."""
+    from ..data import archive_root
+
+    path = archive_root() / spec["tier"] / f"profiles_R{spec['particles']['R']:g}_theta{spec['flow']['theta']:g}.nc"
+    if not path.exists():
+        return False
+    import xarray as xr
+
+    with xr.open_dataset(path) as ds:
+        attrs = dict(ds.attrs)
+    pb, ic = f"{spec['particles']['phibar']:g}", spec["flow"].get("initial_condition", "small_on_top")
+    cert = json.loads(attrs.get("steady_certificate", "{}")).get(pb, {})
+    held = (json.loads(attrs.get("scene", "{}")).get(pb) or {})
+    held = held.get(ic) if isinstance(held, dict) else None
+    return bool(cert.get("certified")) and bool(held) and held.rsplit("-", 1)[-1] == name.rsplit("-", 1)[-1]
 
 
 def _adopted_from(run: Path) -> list[str]:

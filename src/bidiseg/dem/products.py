@@ -624,8 +624,10 @@ def _assemble(infos: list[tuple[Scene, dict, dict]], profs: list[xr.Dataset], c:
 
 
 def _window_record(state: dict) -> dict:
-    """The samples a run took and, if it resampled, the window it kept (``state.json`` ``sample_window``)."""
-    return {"samples_taken": state.get("samples", 0), **state.get("sample_window", {})}
+    """The samples a run took, when its detector found it steady (``steady_at``, None when its flow stage ended at
+    t_max) and, if it resampled, the window it kept (``state.json`` ``sample_window``)."""
+    return {"samples_taken": state.get("samples", 0), "steady_at": state.get("steady_at"),
+            **state.get("sample_window", {})}
 
 
 def make_products(run_dir: Path) -> list[Path]:

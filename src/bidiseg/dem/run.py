@@ -137,7 +137,8 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
     if st.get("stage") == "flow" and hist:
         test = sc.steady.plateau(hist, t, st.get("stage_start", 0.0), sc.particles.R)
     return {"run": name, "tier": sc.tier, "stage": st.get("stage"), "t": t, "t_bound": expected_time(sc),
-            "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "wall": wall,
+            "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "min_samples": sc.steady.min_samples,
+            "wall": wall,
             "n_atoms": st.get("n_atoms"), "dt": sc.contact.dt,
             "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
             "steady_at": st.get("steady_at"), "steady_test": test,
@@ -179,7 +180,7 @@ def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
         return max(st["stage_start"] + max(o.n_samples, s.min_samples) * o.sample_every,
                    t + o.sample_every if s.resample and st.get("samples", 0) >= o.n_samples else t)
     t0 = st.get("stage_start", 0.0)
-    return max(t, t0 + max(s.t_min, 2 * s.window)) + o.n_samples * o.sample_every
+    return max(t, t0 + max(s.t_min, 2 * s.window)) + max(o.n_samples, s.min_samples) * o.sample_every
 
 
 def state(scene: Scene, root: Path) -> dict | None:
@@ -448,7 +449,12 @@ def regenerate(scene: Scene, root: Path, ranks: int = 1, threads: int = 1, progr
 
         # a checkpoint committed by an earlier session (data/inflight), else a run of the same scene with a smaller
         # t_max that has not reached it (the same trajectory: adopt)
-        restore(d) or adopt(scene, root)
+        if not (restore(d) or adopt(scene, root)) and scene.steady.min_samples:
+            raise RuntimeError(
+                f"{scene.name}: declared to be sampled on (steady.min_samples = {scene.steady.min_samples}, "
+                "catalogue.CONTINUED) but no run of it was found to continue (its run directory under "
+                f"{root} or its checkpoint in data/inflight); it is not started from t = 0: restore the run, or "
+                "remove the declaration")
     elif (d / "scene.json").exists() and json.loads((d / "scene.json").read_text()) != scene.spec():
         adopt(scene, root)  # finishes an adoption interrupted after its rename; anything else is refused below
     d.mkdir(parents=True, exist_ok=True)
