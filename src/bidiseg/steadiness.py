@@ -697,9 +697,9 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
     Each start's large-grain centre of mass (and velocity) follows its :class:`Approach` with fresh noise per trial;
     its profiles are a measured steady profile (the mean of ``samples``) moved up rigidly by the centre of mass's
     true distance from ``z_a.x_inf``, plus fresh noise with the spread of ``samples`` at each height (smoothed over
-    4 c), correlated over the coarse-graining width ``c`` (:func:`_cg_noise`).  Against independent noisy pairs
-    (tests/test_steadiness.py) its rate of certifying pairs 1 and 1.5 d^s apart is within ~0.15, either way
-    depending on the ten samples (the spread is estimated from them, as it is for the real starts).  The rigid
+    4 c), correlated over the coarse-graining width ``c`` (white noise smoothed by the Gaussian of (B1)).  Against
+    independent noisy pairs (tests/test_steadiness.py) its rate of certifying pairs 1 and 1.5 d^s apart is within
+    ~0.15, either way depending on the ten samples (the spread is estimated from them, as it is for the real starts).  The rigid
     shift stands in for a relaxing start's residue, which is a change of shape; the spread of a window that still
     drifts includes its drift.  As in the worker, a start's bound moves with its ``min_samples``: the last sample
     it may take is at ``t_end`` plus the samples it was asked for beyond ``n``.
