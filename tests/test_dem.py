@@ -179,7 +179,7 @@ def test_a_finished_chute_is_sampled_on_under_more_samples(tmp_path):
     assert (st["sample_window"]["first"], st["sample_window"]["last"]) == (st["samples"] - 4, st["samples"] - 1)
     steps = [int((d / "dumps" / f"sample_{k:03d}.txt").read_text().split()[2]) for k in range(st["samples"])]
     every = round(sc.outputs.sample_every / sc.contact.dt)
-    assert all(abs(b - a - every) <= every // 2 + 1 for a, b in zip(steps, steps[1:])), steps  # one grid, no gap
+    assert all(b - a == every for a, b in zip(steps, steps[1:])), steps  # one grid, sample_every apart, no gap
     prov = json.loads((d / "provenance.json").read_text())
     assert len(prov["launches"]) == 2 and prov["adopted"][0]["min_samples_to"] == 6
     assert products.chute_profile(d).sizes["sample"] == 4

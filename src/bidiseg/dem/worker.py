@@ -65,6 +65,7 @@ class Worker:
         self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else None
         self.dt = self.scene.contact.dt
         self.chunk = self._chunk_length()
+        self.last_steps = 0
 
     def _chunk_length(self) -> float:
         o, s = self.scene.outputs, self.scene.steady
@@ -115,7 +116,30 @@ class Worker:
         steps = int(round(duration / self.dt))
         t0 = time.perf_counter()
         self.lmp.command(f"run {steps} post no")
+        self.last_steps = steps
         return time.perf_counter() - t0
+
+    def run_toward(self, t_next: float, first: bool) -> float:
+        """Run one chunk, or less so as to end exactly at ``t_next`` (the next dump's time), and at least one step:
+        dumps ``sample_every`` apart land on their times, not on the first chunk boundary after them.
+
+        Parameters
+        ----------
+        t_next : float
+            The simulated time (as :meth:`time`) not to run past.
+        first : bool
+            As :meth:`run_for`.
+
+        Returns
+        -------
+        float
+            The wall time the chunk took, in seconds.
+        """
+        return self.run_for(max(min(self.chunk, t_next - self.time()), self.dt), first)
+
+    def reached(self, t_next: float) -> bool:
+        """Whether the simulated time is at ``t_next`` (within half a step) or past it."""
+        return self.time() >= t_next - 0.5 * self.dt
 
     def save(self) -> None:
         """Write ``restart.bin`` and ``state.json`` consistently.

@@ -268,12 +268,12 @@ class InclinedPlane(Flow):
         first = True
         if st["stage"] == "settle":
             w.cmds(self.settle_commands(sc))
-            while w.time() < self.settle_time - 1e-9:
-                wall = w.run_for(min(w.chunk, self.settle_time - w.time()), first)
+            while not w.reached(self.settle_time):
+                wall = w.run_toward(self.settle_time, first)
                 first = False
                 st["wall"] += wall
                 w.save()
-                w.progress(wall, st["n_atoms"] * w.chunk / w.dt)
+                w.progress(wall, st["n_atoms"] * w.last_steps)
             st["stage"], st["stage_start"] = "flow", w.time()
             w.cmds(self.flow_commands(sc, fresh=True))
         else:
@@ -293,22 +293,22 @@ class InclinedPlane(Flow):
                 st["steady_at"] = t if w.steady_reached(t) else None
                 st["stage"], st["stage_start"] = "sample", t
             w.save()
-            w.progress(wall, n_flow * w.chunk / w.dt)
+            w.progress(wall, n_flow * w.last_steps)
         w.dump("base", "base", False)
         while st["stage"] == "sample":
             if self.sampled_enough(w):  # judged on resuming too: a run adopted into resampling may be done
                 st["stage"] = "done"
                 w.save()
                 break
-            wall = w.run_for(w.chunk, first)
+            t_next = st["stage_start"] + (st["samples"] + 1) * sc.outputs.sample_every
+            wall = w.run_toward(t_next, first)
             first = False
             st["wall"] += wall
-            t = w.time()
-            if t - st["stage_start"] >= (st["samples"] + 1) * sc.outputs.sample_every - 1e-9:
+            if w.reached(t_next):
                 w.dump(f"sample_{st['samples']:03d}", "flow", sc.outputs.velocity)
                 st["samples"] += 1
             w.save()
-            w.progress(wall, n_flow * w.chunk / w.dt)
+            w.progress(wall, n_flow * w.last_steps)
 
     def sampled_enough(self, worker: Worker) -> bool:
         """Whether the sampling is over: ``n_samples`` taken (and ``steady.min_samples``), and with

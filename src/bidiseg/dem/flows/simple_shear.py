@@ -132,19 +132,20 @@ class SimpleShear(Flow):
         else:
             w.cmds(self.shear_commands(fresh=False))
         strain_total = sc.steady.t_max * self.gammadot
+        t_end = st["stage_start"] + strain_total / self.gammadot
         while st["stage"] == "shear":
-            wall = w.run_for(w.chunk, first)
+            t_next = st["stage_start"] + (st["samples"] + 1) * sc.outputs.sample_every
+            wall = w.run_toward(min(t_next, t_end), first)
             first = False
             st["wall"] += wall
-            t = w.time() - st["stage_start"]
-            if t >= (st["samples"] + 1) * sc.outputs.sample_every - 1e-9:
+            if w.reached(t_next):
                 w.dump(f"sample_{st['samples']:03d}", "all", sc.outputs.velocity)
                 st["samples"] += 1
-            if t * self.gammadot >= strain_total - 1e-9:
+            if w.reached(t_end):
                 st["stage"] = "done"
             st["natoms_now"] = int(w.lmp.get_natoms())
             w.save()
-            w.progress(wall, st["n_atoms"] * w.chunk / w.dt)
+            w.progress(wall, st["n_atoms"] * w.last_steps)
 
     def expected_time(self, scene: Scene) -> float:
         """compress + t_max."""
