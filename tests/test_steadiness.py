@@ -301,3 +301,72 @@ def test_a_pair_whose_start_reaches_its_bound_is_not_certified_and_its_bound_mov
     assert r["bound"].all() and not r["certified"].any() and np.isnan(r["t_stop"]).all()
     more = pair_trials(lo, hi, smp, z, 0.0, 1500.0, 2.4, rounds=3, reps=50, seed=2)  # sampled on past t_end
     assert np.nanmax(more["t_stop"]) > 1500.0
+
+
+def _relaxing_pair(split=0.0, noise=0.3, seed=0, t_end=6000.0):
+    """Two starts' centres of mass from either side of 61.7 (the second ``split`` higher), tau = 1500."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(1000.0, t_end, 40.0)
+    sot = 61.7 - 30 * np.exp(-t / 1500) + noise * rng.standard_normal(t.size)
+    lot = 61.7 + split + 15 * np.exp(-t / 1500) + noise * rng.standard_normal(t.size)
+    return t, sot, lot
+
+
+def test_the_pair_relaxation_fit_recovers_one_steady_state_and_resolves_two():
+    """Against the analytic pair: the common value and tau come back within a few standard errors; the split fit
+    finds no difference in one state and the 2 d^s of two (the fit with one value absorbs those into a longer tau,
+    so its rms alone would not tell them apart)."""
+    for seed in range(3):
+        t, sot, lot = _relaxing_pair(seed=seed)
+        f = steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, lot)})
+        assert abs(f.x_inf - 61.7) < 4 * f.x_inf_se and abs(f.tau - 1500) < 4 * f.tau_se
+        assert f.amplitude["small_on_top"] < 0 < f.amplitude["large_on_top"] and abs(f.rms - 0.3) < 0.05
+        assert abs(f.split) < 3 * f.split_se
+        np.testing.assert_allclose(f.mean("small_on_top", 5000.0), 61.7 - 30 * np.exp(-5000 / 1500), atol=0.1)
+        t, sot, lot = _relaxing_pair(split=2.0, seed=seed)
+        f2 = steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, lot)})
+        assert abs(f2.split + 2.0) < 0.3 and abs(f2.split) > 5 * f2.split_se  # small_on_top minus large_on_top
+
+
+def test_the_pair_relaxation_fit_refuses_what_it_cannot_fit():
+    t, sot, lot = _relaxing_pair()
+    with pytest.raises(ValueError, match="series"):
+        steadiness.pair_relaxation({"small_on_top": (t, sot)})
+    with pytest.raises(ValueError, match="4"):
+        steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t[:3], lot[:3])})
+    with pytest.raises(ValueError, match="length"):
+        steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, lot[:-1])})
+    nan = np.where(t > 2000, np.nan, lot)
+    with pytest.raises(ValueError, match="t_from"):
+        steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, nan)}, t_from=2500.0)
+
+
+def test_relaxation_rows_project_the_rounds_a_pair_needs_to_close():
+    """From a series laid out as the archive's (history, then the kept window of samples): the fit, each start's
+    distance from the common value at its last sample, and the first continuation round whose windows are within
+    1 d^s by the fit, checked against the analytic pair; a start without samples leaves no row."""
+    import xarray as xr
+
+    t_h = np.arange(40.0, 4001.0, 40.0)
+    t_s = {"small_on_top": 5000.0 + 100.0 * np.arange(10), "large_on_top": 4000.0 + 100.0 * np.arange(10)}
+    true = {"small_on_top": lambda t: 61.7 - 30 * np.exp(-t / 1500),
+            "large_on_top": lambda t: 61.7 + 15 * np.exp(-t / 1500)}
+    ics = list(true)
+    ds = xr.Dataset(
+        {"t_history": (("phibar", "initial_condition", "step"), [[t_h, t_h]]),
+         "z_com_history": (("phibar", "initial_condition", "step"), [[true[ic](t_h) for ic in ics]]),
+         "t_sample": (("phibar", "initial_condition", "sample"), [[t_s[ic] for ic in ics]]),
+         "z_com": (("phibar", "initial_condition", "sample"), [[true[ic](t_s[ic]) for ic in ics]])},
+        coords={"phibar": [0.5], "initial_condition": ics})
+    ds["z_com_history"] = ds.z_com_history + 1e-3 * np.random.default_rng(0).standard_normal(ds.z_com_history.shape)
+    (row,) = steadiness.relaxation_rows(ds)
+    assert abs(row["z_inf"] - 61.7) < 0.01 and abs(row["tau"] - 1500) < 5
+    assert row["t_stop"] == {"small_on_top": 5900.0, "large_on_top": 4900.0}
+    np.testing.assert_allclose(row["left"]["large_on_top"], 15 * np.exp(-4900 / 1500), atol=0.01)
+    apart = [15 * np.exp(-(4900 + 1000 * k) / 1500) + 30 * np.exp(-(5900 + 1000 * k) / 1500) for k in range(4)]
+    np.testing.assert_allclose(row["gap_now"], apart[0], atol=0.02)
+    assert row["rounds_to_gap"] == next(k for k, g in enumerate(apart) if g <= 1.0) == 1
+    assert steadiness.relaxation_rows(ds, gap=0.01)[0]["rounds_to_gap"] is None  # beyond the rounds allowed
+    one = ds.copy(deep=True)
+    one["t_sample"][0, 1] = np.nan
+    assert steadiness.relaxation_rows(one) == []

@@ -27,7 +27,8 @@ import numpy as np
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
-           "pair_trials", "continuation_rows"]
+           "pair_trials", "continuation_rows", "PairRelaxation", "pair_relaxation",
+           "relaxation_rows"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -564,6 +565,182 @@ class Approach:
     def mean(self, t: np.ndarray, t_0: float) -> np.ndarray:
         """x(t) without noise."""
         return self.x_inf + (self.x_0 - self.x_inf) * np.exp(-(np.asarray(t, float) - t_0) / self.tau)
+
+
+@dataclass(frozen=True)
+class PairRelaxation:
+    """Two starts relaxing to one steady value from either side, x_i(t) = x_inf + a_i exp(-(t - t_ref) / tau): the
+    fit of :func:`pair_relaxation`.
+
+    Attributes
+    ----------
+    x_inf, x_inf_se : float
+        The common steady value and its standard error.
+    tau, tau_se : float
+        The common relaxation time and its standard error.
+    amplitude : dict
+        Initial condition -> a_i, the start's distance from ``x_inf`` at ``t_ref`` (signed).
+    t_ref : float
+        The time the amplitudes refer to (the fit's first time).
+    rms : float
+        Root-mean-square residual.
+    n : int
+        Points fitted.
+    split, split_se : float
+        The test of the common value: the same fit with a steady value per start gives their difference (the
+        second start's minus the first's, in name order) and its standard error; a pair converging to one state
+        has ``split`` within ~2 ``split_se`` of zero.
+    """
+
+    x_inf: float
+    x_inf_se: float
+    tau: float
+    tau_se: float
+    amplitude: dict
+    t_ref: float
+    rms: float
+    n: int
+    split: float
+    split_se: float
+
+    def mean(self, ic: str, t) -> np.ndarray:
+        """The fitted x_i(t) of start ``ic``."""
+        return self.x_inf + self.amplitude[ic] * np.exp(-(np.asarray(t, float) - self.t_ref) / self.tau)
+
+    def approach(self, ic: str, t_0: float, sigma: float) -> Approach:
+        """Start ``ic`` as an :class:`Approach` from ``t_0`` with sample noise ``sigma`` (for :func:`pair_trials`)."""
+        return Approach(self.x_inf, float(self.mean(ic, t_0)), self.tau, sigma)
+
+
+def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
+    """Fit two starts' approach to one steady state (:class:`PairRelaxation`): a common steady value and relaxation
+    time, an amplitude per start, by least squares over the points at ``t >= t_from``.
+
+    What a single start's rate test cannot see (:func:`continuation`), two starts from either side measure: how far
+    each still is from the value they share, and how fast they close.  The standard errors take the points as
+    independent; a flow-stage history recorded every 40 time units is correlated over ~100, so they are too small
+    by up to ~1.6x.  A pair that is not converging to one value shows as an ``rms`` well above the points' noise.
+
+    Parameters
+    ----------
+    series : dict
+        Exactly two initial conditions -> (t, x): times and values (e.g. the large grains' centre of mass history
+        and samples, or the mean velocity).
+    t_from : float
+        The first time fitted (the early flow is not an exponential approach).
+
+    Returns
+    -------
+    PairRelaxation
+
+    Raises
+    ------
+    ValueError
+        If there are not two starts, or a start has fewer than 4 finite points after ``t_from``.
+    RuntimeError
+        If the least-squares fit does not converge or its covariance is singular.
+    """
+    if len(series) != 2:
+        raise ValueError(f"series must hold exactly two starts, got {sorted(series)}")
+    pts = {}
+    for ic, (t, x) in series.items():
+        t, x = np.asarray(t, float).ravel(), np.asarray(x, float).ravel()
+        if t.shape != x.shape:
+            raise ValueError(f"series[{ic!r}]: t and x differ in length ({t.size}, {x.size})")
+        keep = np.isfinite(t) & np.isfinite(x) & (t >= t_from)
+        if keep.sum() < 4:
+            raise ValueError(f"series[{ic!r}] has {int(keep.sum())} finite points at t >= t_from = {t_from}; need 4")
+        pts[ic] = (t[keep], x[keep])
+    ics = sorted(pts)
+    t_ref = min(float(pts[ic][0].min()) for ic in ics)
+    span = max(float(pts[ic][0].max()) for ic in ics) - t_ref
+
+    def residuals(p):  # p = x_inf, a_0, a_1, tau[, split]: start 1's steady value is x_inf + split
+        return np.concatenate([pts[ic][1] - (p[0] + (p[4] if i and len(p) > 4 else 0.0)
+                                             + p[1 + i] * np.exp(-(pts[ic][0] - t_ref) / p[3]))
+                               for i, ic in enumerate(ics)])
+
+    late = np.mean([pts[ic][1][-max(2, len(pts[ic][1]) // 10):].mean() for ic in ics])
+    start = [late] + [float(pts[ic][1][0] - late) for ic in ics] + [max(span, 1.0) / 3]
+    common, p_common = _least_squares(residuals, start, 1e-3 * max(span, 1.0))
+    split, p_split = _least_squares(residuals, list(common.x) + [0.0], 1e-3 * max(span, 1.0))
+    return PairRelaxation(x_inf=float(common.x[0]), x_inf_se=p_common[0], tau=float(common.x[3]), tau_se=p_common[3],
+                          amplitude={ic: float(common.x[1 + i]) for i, ic in enumerate(ics)}, t_ref=t_ref,
+                          rms=float(np.sqrt(np.mean(common.fun ** 2))), n=int(common.fun.size),
+                          split=float(split.x[4]), split_se=p_split[4])
+
+
+def relaxation_rows(ds, t_from: float = 2000.0, gap: float = 1.0, every: float = 100.0, n: int = 10) -> list[dict]:
+    """:func:`pair_relaxation` of the large grains' centre of mass for each two-sided phibar of a profiles series,
+    from what it records of each start (its flow-stage history, then its kept samples), and where that puts the
+    pair's continuation.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A profiles series with an ``initial_condition`` dimension (``t_history``, ``z_com_history``, ``t_sample``,
+        ``z_com``).
+    t_from : float
+        The first flow time fitted.
+    gap : float
+        The distance between the two starts (d^s) the projection asks for: by :func:`pair_trials` a pair ~1 d^s
+        apart is certified at most looks and one 2 d^s apart at none (the cost page).
+    every, n : float, int
+        Time between samples and samples per round of :func:`continuation` (each round moves a window ``n every``
+        later).
+
+    Returns
+    -------
+    list of dict
+        Per phibar with two starts: ``phibar``, the fit's ``z_inf``, ``z_inf_se``, ``tau``, ``tau_se``,
+        ``split``, ``split_se``, ``rms``, ``points``; ``t_stop`` and ``left`` per start (its last sample's time and
+        the fit's signed distance from ``z_inf`` there); ``gap_now`` (between the two starts at their last
+        samples); ``rounds_to_gap`` (the first round, 0 = as they stand, at which the projected distance is within
+        ``gap``; None beyond :data:`MAX_CONTINUATIONS`); ``fit`` (the :class:`PairRelaxation`).
+    """
+    rows = []
+    ics = [str(ic) for ic in ds.initial_condition.values]
+    for pb in ds.phibar.values:
+        series = {}
+        for ic in ics:
+            one = ds.sel(phibar=pb, initial_condition=ic)
+            t = np.concatenate([one.t_history.values, one.t_sample.values])
+            z = np.concatenate([one.z_com_history.values, one.z_com.values])
+            if np.isfinite(one.t_sample.values).any():
+                series[ic] = (t, z)
+        if len(series) != 2:
+            continue
+        fit = pair_relaxation(series, t_from)
+        t_stop = {ic: float(np.nanmax(series[ic][0])) for ic in series}
+        left = {ic: float(fit.mean(ic, t_stop[ic]) - fit.x_inf) for ic in series}
+        a, b = sorted(series)
+        apart = [abs(float(fit.mean(a, t_stop[a] + k * n * every) - fit.mean(b, t_stop[b] + k * n * every)))
+                 for k in range(MAX_CONTINUATIONS + 1)]  # the two starts' distance after k rounds
+        rounds = next((k for k, d in enumerate(apart) if d <= gap), None)
+        rows.append({"phibar": float(pb), "z_inf": fit.x_inf, "z_inf_se": fit.x_inf_se, "tau": fit.tau,
+                     "tau_se": fit.tau_se, "split": fit.split, "split_se": fit.split_se, "rms": fit.rms,
+                     "points": fit.n, "t_stop": t_stop, "left": left, "gap_now": apart[0], "rounds_to_gap": rounds,
+                     "fit": fit})
+    return rows
+
+
+def _least_squares(residuals, start: list, tau_min: float):
+    """scipy's least squares with tau (``start[3]``) >= ``tau_min``, checked: (the result, standard errors of the
+    parameters from its Jacobian)."""
+    from scipy.optimize import least_squares
+
+    lower = [-np.inf] * len(start)
+    lower[3] = tau_min
+    start[3] = max(start[3], tau_min)
+    fit = least_squares(residuals, start, x_scale="jac", bounds=(lower, np.inf))
+    if not fit.success:
+        raise RuntimeError(f"the relaxation fit did not converge: {fit.message}")
+    dof = fit.fun.size - len(start)
+    jtj = fit.jac.T @ fit.jac
+    if dof < 1 or not np.isfinite(jtj).all() or np.linalg.cond(jtj) > 1e14:
+        raise RuntimeError("the relaxation fit's covariance is singular (tau unresolved by the points' span)")
+    cov = np.linalg.inv(jtj) * float(fit.fun @ fit.fun) / dof
+    return fit, [float(v) for v in np.sqrt(np.diag(cov))]
 
 
 def stopping_trials(u: Approach, z: Approach, t_0: float = 0.0, n: int = 10, every: float = 100.0,
