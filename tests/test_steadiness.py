@@ -341,32 +341,96 @@ def test_the_pair_relaxation_fit_refuses_what_it_cannot_fit():
         steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, nan)}, t_from=2500.0)
 
 
-def test_relaxation_rows_project_the_rounds_a_pair_needs_to_close():
-    """From a series laid out as the archive's (history, then the kept window of samples): the fit, each start's
-    distance from the common value at its last sample, and the first continuation round whose windows are within
-    1 d^s by the fit, checked against the analytic pair; a start without samples leaves no row."""
+def test_the_pair_relaxation_errors_match_the_spread_over_noise_seeds():
+    """The standard errors from the Jacobian against the spread of the estimates over 60 noise seeds (white noise,
+    where they should agree): within 30 %."""
+    fits = []
+    for seed in range(60):
+        t, sot, lot = _relaxing_pair(seed=seed)
+        fits.append(steadiness.pair_relaxation({"small_on_top": (t, sot), "large_on_top": (t, lot)}))
+    for name in ("x_inf", "tau", "split"):
+        spread = np.std([getattr(f, name) for f in fits], ddof=1)
+        se = np.median([getattr(f, f"{name}_se") for f in fits])
+        assert 0.7 < se / spread < 1.3, (name, se, spread)
+
+
+def _series(true, t_h, t_s, noise=1e-3):
+    """A two-sided series laid out as the archive's: each start's history (NaN-padded to one length) and kept
+    samples."""
     import xarray as xr
 
-    t_h = np.arange(40.0, 4001.0, 40.0)
-    t_s = {"small_on_top": 5000.0 + 100.0 * np.arange(10), "large_on_top": 4000.0 + 100.0 * np.arange(10)}
-    true = {"small_on_top": lambda t: 61.7 - 30 * np.exp(-t / 1500),
-            "large_on_top": lambda t: 61.7 + 15 * np.exp(-t / 1500)}
     ics = list(true)
-    ds = xr.Dataset(
-        {"t_history": (("phibar", "initial_condition", "step"), [[t_h, t_h]]),
-         "z_com_history": (("phibar", "initial_condition", "step"), [[true[ic](t_h) for ic in ics]]),
+    steps = max(len(t_h[ic]) for ic in ics)
+    pad = {ic: np.r_[t_h[ic], np.full(steps - len(t_h[ic]), np.nan)] for ic in ics}
+    rng = np.random.default_rng(0)
+    return xr.Dataset(
+        {"t_history": (("phibar", "initial_condition", "step"), [[pad[ic] for ic in ics]]),
+         "z_com_history": (("phibar", "initial_condition", "step"),
+                           [[true[ic](pad[ic]) + noise * rng.standard_normal(steps) for ic in ics]]),
          "t_sample": (("phibar", "initial_condition", "sample"), [[t_s[ic] for ic in ics]]),
          "z_com": (("phibar", "initial_condition", "sample"), [[true[ic](t_s[ic]) for ic in ics]])},
         coords={"phibar": [0.5], "initial_condition": ics})
-    ds["z_com_history"] = ds.z_com_history + 1e-3 * np.random.default_rng(0).standard_normal(ds.z_com_history.shape)
+
+
+def test_relaxation_rows_project_the_rounds_a_pair_needs_to_close():
+    """From a series laid out as the archive's (histories of different lengths, NaN-padded, then the kept windows
+    of samples): the fit, each start's distance from the common value at its last sample, and the first
+    continuation round whose windows' fitted means are within 1 d^s, against the analytic pair; a start without
+    samples leaves no row; a pair already level has no relaxation to fit and says so instead of failing."""
+    t_h = {"small_on_top": np.arange(40.0, 4521.0, 40.0), "large_on_top": np.arange(40.0, 3641.0, 40.0)}
+    t_s = {"small_on_top": 5000.0 + 100.0 * np.arange(10), "large_on_top": 4000.0 + 100.0 * np.arange(10)}
+    true = {"small_on_top": lambda t: 61.7 - 30 * np.exp(-t / 1500),
+            "large_on_top": lambda t: 61.7 + 15 * np.exp(-t / 1500)}
+    ds = _series(true, t_h, t_s)
     (row,) = steadiness.relaxation_rows(ds)
-    assert abs(row["z_inf"] - 61.7) < 0.01 and abs(row["tau"] - 1500) < 5
+    assert row["note"] == "" and abs(row["z_inf"] - 61.7) < 0.01 and abs(row["tau"] - 1500) < 5
     assert row["t_stop"] == {"small_on_top": 5900.0, "large_on_top": 4900.0}
     np.testing.assert_allclose(row["left"]["large_on_top"], 15 * np.exp(-4900 / 1500), atol=0.01)
-    apart = [15 * np.exp(-(4900 + 1000 * k) / 1500) + 30 * np.exp(-(5900 + 1000 * k) / 1500) for k in range(4)]
+    w = 100.0 * np.arange(-9, 1)
+    apart = [np.mean(15 * np.exp(-(4900 + 1000 * k + w) / 1500) + 30 * np.exp(-(5900 + 1000 * k + w) / 1500))
+             for k in range(4)]  # the windows' means: ~1.6, 0.8, 0.4, 0.2 d^s
     np.testing.assert_allclose(row["gap_now"], apart[0], atol=0.02)
     assert row["rounds_to_gap"] == next(k for k, g in enumerate(apart) if g <= 1.0) == 1
     assert steadiness.relaxation_rows(ds, gap=0.01)[0]["rounds_to_gap"] is None  # beyond the rounds allowed
     one = ds.copy(deep=True)
     one["t_sample"][0, 1] = np.nan
     assert steadiness.relaxation_rows(one) == []
+    level = _series({ic: (lambda t: 61.7 + 0 * t) for ic in true}, t_h, t_s, noise=0.3)
+    (flat,) = steadiness.relaxation_rows(level)
+    assert flat["note"].startswith("no fit") and flat["fit"] is None and np.isnan(flat["z_inf"])
+
+
+def test_a_start_that_samples_from_earlier_is_stopped_further_from_steady():
+    """pair_trials' t_0_b: each start's samples begin at its own detector time.  Given as start a's, the trials are
+    those without it; a start b whose samples begin 1560 time units earlier, on the same approach (level velocity,
+    so its centre of mass alone stops it), stops further from steady and is certified at almost no first look."""
+    z, smp = _segregated_samples()
+    u = steadiness.Approach(98.0, 98.0, 1000.0, 0.27)
+    za = steadiness.Approach(61.7, 61.7 - 30 * np.exp(-4560 / 1500), 1500.0, 0.34)
+
+    def b_from(t0):
+        return steadiness.Approach(61.7, 61.7 + 15 * np.exp(-t0 / 1500), 1500.0, 0.34)
+
+    runs = {t0: steadiness.pair_trials(za, b_from(t0), smp, z, 4560.0, 9000.0, 2.4, u_a=u, u_b=u, rounds=0,
+                                       reps=150, seed=2, t_0_b=t0) for t0 in (4560.0, 3000.0)}
+    same = steadiness.pair_trials(za, b_from(4560.0), smp, z, 4560.0, 9000.0, 2.4, u_a=u, u_b=u, rounds=0,
+                                  reps=150, seed=2)
+    assert all(np.array_equal(same[k], runs[4560.0][k], equal_nan=True) for k in same)
+    assert runs[4560.0]["certified"].mean() > 0.1 > 0.03 > runs[3000.0]["certified"].mean()
+    assert np.nanmedian(runs[3000.0]["gap"]) > np.nanmedian(runs[4560.0]["gap"]) + 0.4
+    with pytest.raises(ValueError, match="t_0_b"):
+        steadiness.pair_trials(za, b_from(4560.0), smp, z, 4560.0, 9000.0, 2.4, t_0_b=9500.0)
+
+
+def test_one_start_relaxation_fit_recovers_its_approach():
+    """approach_fit against the analytic approach (the mean velocity of a start, from below), and its refusals."""
+    rng = np.random.default_rng(0)
+    t = np.arange(2000.0, 6000.0, 40.0)
+    u = 99.0 - 12.0 * np.exp(-(t - 3680.0) / 1500.0) + 0.3 * rng.standard_normal(t.size)
+    a = steadiness.approach_fit(t, u, t_0=3680.0)
+    assert abs(a.x_inf - 99.0) < 0.5 and abs(a.x_0 - 87.0) < 0.5 and abs(a.tau - 1500) < 150
+    assert abs(a.sigma - 0.3) < 0.05 and steadiness.approach_fit(t, u, 3680.0, sigma=0.1).sigma == 0.1
+    with pytest.raises(ValueError, match="t_from"):
+        steadiness.approach_fit(t, u, 3680.0, t_from=5950.0)
+    with pytest.raises(RuntimeError, match="tau"):
+        steadiness.approach_fit(t, 99.0 + 0.3 * rng.standard_normal(t.size), 3680.0)

@@ -28,7 +28,7 @@ __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "r
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
            "pair_trials", "continuation_rows", "PairRelaxation", "pair_relaxation",
-           "relaxation_rows"]
+           "relaxation_rows", "approach_fit"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -619,7 +619,9 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
     What a single start's rate test cannot see (:func:`continuation`), two starts from either side measure: how far
     each still is from the value they share, and how fast they close.  The standard errors take the points as
     independent; a flow-stage history recorded every 40 time units is correlated over ~100, so they are too small
-    by up to ~1.6x.  A pair that is not converging to one value shows as an ``rms`` well above the points' noise.
+    by up to ~1.6x.  A pair that is not converging to one value shows in ``split`` (the fit with one value
+    per start), not in ``rms``: the one-value fit absorbs a difference into a longer tau.  A pair already level
+    (no approach left to fit) has no tau: the fit raises rather than report one.
 
     Parameters
     ----------
@@ -638,7 +640,8 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
     ValueError
         If there are not two starts, or a start has fewer than 4 finite points after ``t_from``.
     RuntimeError
-        If the least-squares fit does not converge or its covariance is singular.
+        If the least-squares fit does not converge, its covariance is singular, or tau is not resolved by the
+        points (it ends at its bound, or its standard error exceeds half of it).
     """
     if len(series) != 2:
         raise ValueError(f"series must hold exactly two starts, got {sorted(series)}")
@@ -663,6 +666,8 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
     late = np.mean([pts[ic][1][-max(2, len(pts[ic][1]) // 10):].mean() for ic in ics])
     start = [late] + [float(pts[ic][1][0] - late) for ic in ics] + [max(span, 1.0) / 3]
     common, p_common = _least_squares(residuals, start, 1e-3 * max(span, 1.0))
+    if not p_common[3] <= common.x[3] / 2:
+        raise RuntimeError(f"tau unresolved ({common.x[3]:.0f} +- {p_common[3]:.0f}): no approach left to fit")
     split, p_split = _least_squares(residuals, list(common.x) + [0.0], 1e-3 * max(span, 1.0))
     return PairRelaxation(x_inf=float(common.x[0]), x_inf_se=p_common[0], tau=float(common.x[3]), tau_se=p_common[3],
                           amplitude={ic: float(common.x[1 + i]) for i, ic in enumerate(ics)}, t_ref=t_ref,
@@ -670,71 +675,133 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
                           split=float(split.x[4]), split_se=p_split[4])
 
 
+def approach_fit(t: np.ndarray, x: np.ndarray, t_0: float, t_from: float = 0.0,
+                 sigma: float | None = None) -> Approach:
+    """One start's relaxation, x(t) = x_inf + (x_0 - x_inf) exp(-(t - t_0) / tau), fitted by least squares over
+    the points at ``t >= t_from``: a start's own :class:`Approach` (e.g. its mean velocity, which both starts
+    approach from the same side, so :func:`pair_relaxation` does not apply).
+
+    Parameters
+    ----------
+    t, x : ndarray
+        Times and values (NaN ignored).
+    t_0 : float
+        The time ``x_0`` refers to (the start's first sample, for :func:`pair_trials`).
+    t_from : float
+        The first time fitted.
+    sigma : float, optional
+        The Approach's noise per sample (default: the fit's rms residual).
+
+    Returns
+    -------
+    Approach
+
+    Raises
+    ------
+    ValueError
+        If fewer than 4 finite points are at ``t >= t_from``.
+    RuntimeError
+        If the fit fails or tau is not resolved (as :func:`pair_relaxation`).
+    """
+    t, x = np.asarray(t, float).ravel(), np.asarray(x, float).ravel()
+    if t.shape != x.shape:
+        raise ValueError(f"t and x differ in length ({t.size}, {x.size})")
+    keep = np.isfinite(t) & np.isfinite(x) & (t >= t_from)
+    if keep.sum() < 4:
+        raise ValueError(f"{int(keep.sum())} finite points at t >= t_from = {t_from}; need 4")
+    t, x = t[keep], x[keep]
+    span = max(float(t.max() - t.min()), 1.0)
+
+    def residuals(p):  # p = x_inf, x_0 - x_inf, tau
+        return x - (p[0] + p[1] * np.exp(-(t - t_0) / p[2]))
+
+    late = float(x[-max(2, x.size // 10):].mean())
+    fit, se = _least_squares(residuals, [late, float(x[0]) - late, span / 3], 1e-3 * span, tau=2)
+    if not se[2] <= fit.x[2] / 2:
+        raise RuntimeError(f"tau unresolved ({fit.x[2]:.0f} +- {se[2]:.0f}): no approach left to fit")
+    rms = float(np.sqrt(np.mean(fit.fun ** 2)))
+    return Approach(float(fit.x[0]), float(fit.x[0] + fit.x[1]), float(fit.x[2]), rms if sigma is None else sigma)
+
+
 def relaxation_rows(ds, t_from: float = 2000.0, gap: float = 1.0, every: float = 100.0, n: int = 10) -> list[dict]:
     """:func:`pair_relaxation` of the large grains' centre of mass for each two-sided phibar of a profiles series,
     from what it records of each start (its flow-stage history, then its kept samples), and where that puts the
     pair's continuation.
 
+    Heights are the series' own (above each start's base top, as its profiles and the certificate have them), so
+    ``split`` includes any difference between the two bases' tops.
+
     Parameters
     ----------
     ds : xarray.Dataset
         A profiles series with an ``initial_condition`` dimension (``t_history``, ``z_com_history``, ``t_sample``,
-        ``z_com``).
+        ``z_com``; NaN-padded).
     t_from : float
         The first flow time fitted.
     gap : float
-        The distance between the two starts (d^s) the projection asks for: by :func:`pair_trials` a pair ~1 d^s
-        apart is certified at most looks and one 2 d^s apart at none (the cost page).
+        The distance between the two starts' windows (d^s) the projection asks for: by :func:`pair_trials` two
+        level starts ~1 d^s apart are certified at most looks and 2 d^s apart at none (the cost page).
     every, n : float, int
-        Time between samples and samples per round of :func:`continuation` (each round moves a window ``n every``
-        later).
+        Time between samples and samples per window, which is also what one round of :func:`continuation` adds
+        (the scene's ``Outputs.sample_every`` and ``n_samples``; the deep tier's by default).
 
     Returns
     -------
     list of dict
-        Per phibar with two starts: ``phibar``, the fit's ``z_inf``, ``z_inf_se``, ``tau``, ``tau_se``,
-        ``split``, ``split_se``, ``rms``, ``points``; ``t_stop`` and ``left`` per start (its last sample's time and
-        the fit's signed distance from ``z_inf`` there); ``gap_now`` (between the two starts at their last
-        samples); ``rounds_to_gap`` (the first round, 0 = as they stand, at which the projected distance is within
-        ``gap``; None beyond :data:`MAX_CONTINUATIONS`); ``fit`` (the :class:`PairRelaxation`).
+        Per phibar with two sampled starts: ``phibar``, ``note`` (empty, or why there is no fit: a pair already
+        level has no relaxation to fit, and its other fields are then NaN or None), the fit's ``z_inf``,
+        ``z_inf_se``, ``tau``, ``tau_se``, ``split``, ``split_se``, ``rms``, ``points``; ``t_stop`` and ``left``
+        per start (its last sample's time and the fit's signed distance from ``z_inf`` there); ``gap_now``
+        (between the fitted means of the two starts' last windows of ``n`` samples); ``rounds_to_gap`` (the first
+        round, 0 = as they stand, whose windows' fitted means are within ``gap``; None beyond
+        :data:`MAX_CONTINUATIONS`); ``fit`` (the :class:`PairRelaxation`, or None).
     """
     rows = []
     ics = [str(ic) for ic in ds.initial_condition.values]
+    window = every * np.arange(-(n - 1), 1)  # a window's sample times before its last
     for pb in ds.phibar.values:
         series = {}
         for ic in ics:
             one = ds.sel(phibar=pb, initial_condition=ic)
-            t = np.concatenate([one.t_history.values, one.t_sample.values])
-            z = np.concatenate([one.z_com_history.values, one.z_com.values])
             if np.isfinite(one.t_sample.values).any():
-                series[ic] = (t, z)
+                series[ic] = (np.concatenate([one.t_history.values, one.t_sample.values]),
+                              np.concatenate([one.z_com_history.values, one.z_com.values]))
         if len(series) != 2:
             continue
-        fit = pair_relaxation(series, t_from)
-        t_stop = {ic: float(np.nanmax(series[ic][0])) for ic in series}
-        left = {ic: float(fit.mean(ic, t_stop[ic]) - fit.x_inf) for ic in series}
+        t_stop = {ic: float(np.nanmax(one_t)) for ic, (one_t, _) in series.items()}
+        row = {"phibar": float(pb), "note": "", "t_stop": t_stop}
+        try:
+            fit = pair_relaxation(series, t_from)
+        except (ValueError, RuntimeError) as err:
+            rows.append(row | {k: np.nan for k in ("z_inf", "z_inf_se", "tau", "tau_se", "split", "split_se",
+                                                    "rms", "points", "gap_now")}
+                        | {"note": f"no fit: {err}", "left": {}, "rounds_to_gap": None, "fit": None})
+            continue
         a, b = sorted(series)
-        apart = [abs(float(fit.mean(a, t_stop[a] + k * n * every) - fit.mean(b, t_stop[b] + k * n * every)))
-                 for k in range(MAX_CONTINUATIONS + 1)]  # the two starts' distance after k rounds
-        rounds = next((k for k, d in enumerate(apart) if d <= gap), None)
-        rows.append({"phibar": float(pb), "z_inf": fit.x_inf, "z_inf_se": fit.x_inf_se, "tau": fit.tau,
-                     "tau_se": fit.tau_se, "split": fit.split, "split_se": fit.split_se, "rms": fit.rms,
-                     "points": fit.n, "t_stop": t_stop, "left": left, "gap_now": apart[0], "rounds_to_gap": rounds,
-                     "fit": fit})
+        apart = [abs(float(np.mean(fit.mean(a, t_stop[a] + k * n * every + window))
+                           - np.mean(fit.mean(b, t_stop[b] + k * n * every + window))))
+                 for k in range(MAX_CONTINUATIONS + 1)]  # the two windows' fitted means after k rounds
+        rows.append(row | {"z_inf": fit.x_inf, "z_inf_se": fit.x_inf_se, "tau": fit.tau, "tau_se": fit.tau_se,
+                           "split": fit.split, "split_se": fit.split_se, "rms": fit.rms, "points": fit.n,
+                           "left": {ic: float(fit.mean(ic, t_stop[ic]) - fit.x_inf) for ic in series},
+                           "gap_now": apart[0], "rounds_to_gap": next((k for k, d in enumerate(apart) if d <= gap),
+                                                                        None), "fit": fit})
     return rows
 
 
-def _least_squares(residuals, start: list, tau_min: float):
-    """scipy's least squares with tau (``start[3]``) >= ``tau_min``, checked: (the result, standard errors of the
-    parameters from its Jacobian)."""
+def _least_squares(residuals, start: list, tau_min: float, tau: int = 3):
+    """scipy's least squares with tau (parameter number ``tau``) >= ``tau_min``, checked: (the result, standard
+    errors of the parameters from its Jacobian)."""
     from scipy.optimize import least_squares
 
     lower = [-np.inf] * len(start)
-    lower[3] = tau_min
-    start[3] = max(start[3], tau_min)
+    lower[tau] = tau_min
+    start[tau] = max(start[tau], tau_min)
     fit = least_squares(residuals, start, x_scale="jac", bounds=(lower, np.inf))
     if not fit.success:
         raise RuntimeError(f"the relaxation fit did not converge: {fit.message}")
+    if fit.active_mask[tau] != 0:
+        raise RuntimeError(f"the relaxation fit's tau ends at its bound ({tau_min:g}): no approach resolved")
     dof = fit.fun.size - len(start)
     jtj = fit.jac.T @ fit.jac
     if dof < 1 or not np.isfinite(jtj).all() or np.linalg.cond(jtj) > 1e14:
@@ -865,7 +932,8 @@ def _cg_noise(rng: np.random.Generator, rows: int, sd: np.ndarray, dz: float, c:
 
 def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray, t_0: float, t_end: float,
                 c: float, u_a: Approach | None = None, u_b: Approach | None = None, n: int = 10, every: float = 100.0,
-                rounds: int = MAX_CONTINUATIONS, reps: int = 200, seed: int = 0, k: float = K_SIGMA) -> dict:
+                rounds: int = MAX_CONTINUATIONS, reps: int = 200, seed: int = 0, k: float = K_SIGMA,
+                t_0_b: float | None = None) -> dict:
     """The operating characteristic of the pair rule: two starts stopped each by the resampling rule
     (:func:`first_level_window`: the centre of mass and, given ``u_a`` and ``u_b``, the mean velocity, as the worker
     does), judged by :func:`certificate`, and sampled on (:func:`continuation`) while they are not certified, at most
@@ -890,7 +958,8 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
     z : ndarray
         Heights (d^s), increasing.
     t_0, t_end : float
-        Times of the first sample and of the bound (the last sample a start not sampled on may take).
+        Times of the first sample (of start a; of both without ``t_0_b``) and of the bound (the last sample a start
+        not sampled on may take).  Each start's :class:`Approach` models start from its own first sample.
     c : float
         Coarse-graining width of the profiles (d^s), > 0.
     u_a, u_b : Approach, optional
@@ -907,6 +976,8 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
         Seed of the noise.
     k : float
         Standard errors that count as within the noise.
+    t_0_b : float, optional
+        Start b's first sample, when its detector fired at another time than start a's.
 
     Returns
     -------
@@ -924,13 +995,15 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
         raise ValueError(f"rounds must be within 0-{MAX_CONTINUATIONS}, got {rounds}")
     if not 1 <= reps <= 10_000:
         raise ValueError(f"reps must be within 1-10000, got {reps}")
-    if not (every > 0 and t_end >= t_0 and n >= 4):
-        raise ValueError(f"need every > 0, t_end >= t_0 and n >= 4, got {every}, {t_0}-{t_end}, {n}")
-    n_base = int(np.floor((t_end - t_0) / every + 1e-9)) + 1  # samples up to the bound of a start not sampled on
-    n_all = n_base + (rounds + 1) * n  # room for the bound to move with min_samples
-    if not n <= n_base or n_all > 1000:
-        raise ValueError(f"t_0, t_end and every give {n_base} samples (+ {(rounds + 1) * n} for sampling on); "
-                         f"need {n} to 1000 in all")
+    t0 = {"a": float(t_0), "b": float(t_0 if t_0_b is None else t_0_b)}
+    if not (every > 0 and t_end >= max(t0.values()) and n >= 4):
+        raise ValueError(f"need every > 0, t_end >= t_0 (and t_0_b) and n >= 4, got {every}, {t0}-{t_end}, {n}")
+    # samples up to the bound of a start not sampled on, and room for the bound to move with min_samples
+    n_base = {i: int(np.floor((t_end - t0[i]) / every + 1e-9)) + 1 for i in t0}
+    n_all = {i: n_base[i] + (rounds + 1) * n for i in t0}
+    if not n <= min(n_base.values()) or max(n_all.values()) > 1000:
+        raise ValueError(f"t_0, t_end and every give {min(n_base.values())} samples (+ {(rounds + 1) * n} for "
+                         f"sampling on); need {n} to 1000 in all")
     dz = np.diff(z)
     if not (c > 0 and len(z) > 1 and np.allclose(dz, dz[0]) and dz[0] > 0):
         raise ValueError(f"need c > 0 and a uniform, increasing z, got c = {c}")
@@ -941,34 +1014,36 @@ def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray
         for a in (zm, um):
             if a is not None and not (a.tau > 0 and a.sigma >= 0):
                 raise ValueError(f"start {name} needs tau > 0 and sigma >= 0, got tau = {a.tau}, sigma = {a.sigma}")
-    ts = t_0 + every * np.arange(n_all)
+    ts = {i: t0[i] + every * np.arange(n_all[i]) for i in t0}
     from scipy.ndimage import gaussian_filter1d
 
     # the noise's spread per height, smoothed over 4 c: ten samples fix it only to ~+-25 % per coarse-grained cell
     steady, sd = s.mean(axis=0), np.sqrt(gaussian_filter1d(s.var(axis=0, ddof=1), 4 * c / dz[0], mode="nearest"))
-    true = {i: zm.mean(ts, t_0) for i, (zm, _) in models.items()}
-    vel = {i: None if um is None else um.mean(ts, t_0) for i, (_, um) in models.items()}
+    true = {i: zm.mean(ts[i], t0[i]) for i, (zm, _) in models.items()}
+    vel = {i: None if um is None else um.mean(ts[i], t0[i]) for i, (_, um) in models.items()}
     rng = np.random.default_rng(seed)
     out = {key: np.full(reps, np.nan) for key in ("gap", "mean_left", "worst_left", "t_stop")}
     certified, at_bound, n_rounds = np.zeros(reps, bool), np.zeros(reps, bool), np.zeros(reps, int)
     for r in range(reps):
-        zc = {i: true[i] + models[i][0].sigma * rng.standard_normal(n_all) for i in models}
-        uc = {i: None if vel[i] is None else vel[i] + models[i][1].sigma * rng.standard_normal(n_all) for i in models}
-        prof = {i: _shifted(steady, z, true[i] - z_a.x_inf) + _cg_noise(rng, n_all, sd, dz[0], c) for i in models}
+        zc = {i: true[i] + models[i][0].sigma * rng.standard_normal(n_all[i]) for i in models}
+        uc = {i: None if vel[i] is None else vel[i] + models[i][1].sigma * rng.standard_normal(n_all[i])
+              for i in models}
+        prof = {i: _shifted(steady, z, true[i] - z_a.x_inf) + _cg_noise(rng, n_all[i], sd, dz[0], c) for i in models}
         need = {i: 0 for i in models}
         for rnd in range(rounds + 1):
-            limit = {i: n_base + max(0, need[i] - n) for i in models}  # samples up to the start's bound
-            last = {i: first_level_window(ts[:limit[i]], zc[i][:limit[i]],
+            limit = {i: n_base[i] + max(0, need[i] - n) for i in models}  # samples up to the start's bound
+            last = {i: first_level_window(ts[i][:limit[i]], zc[i][:limit[i]],
                                           None if uc[i] is None else uc[i][:limit[i]], n, need[i]) for i in models}
             if any(v is None for v in last.values()):
                 at_bound[r] = True  # a start reached its bound: not sampled on, not certified
                 break
             w = {i: slice(last[i] - n + 1, last[i] + 1) for i in models}
-            cert = certificate({i: (prof[i][w[i]], ts[w[i]], zc[i][w[i]]) + (() if uc[i] is None else (uc[i][w[i]],))
-                                for i in models}, k=k)
+            cert = certificate({i: (prof[i][w[i]], ts[i][w[i]], zc[i][w[i]])
+                                + (() if uc[i] is None else (uc[i][w[i]],)) for i in models}, k=k)
             d = {i: true[i][last[i]] - z_a.x_inf for i in models}
             out["gap"][r], out["mean_left"][r] = abs(d["a"] - d["b"]), abs(d["a"] + d["b"]) / 2
-            out["worst_left"][r], out["t_stop"][r] = max(abs(d["a"]), abs(d["b"])), ts[max(last.values())]
+            out["worst_left"][r] = max(abs(d["a"]), abs(d["b"]))
+            out["t_stop"][r] = max(ts[i][last[i]] for i in models)
             n_rounds[r] = rnd
             if cert["certified"] or rnd == rounds:
                 certified[r] = cert["certified"]
