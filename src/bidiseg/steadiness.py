@@ -645,15 +645,7 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
     """
     if len(series) != 2:
         raise ValueError(f"series must hold exactly two starts, got {sorted(series)}")
-    pts = {}
-    for ic, (t, x) in series.items():
-        t, x = np.asarray(t, float).ravel(), np.asarray(x, float).ravel()
-        if t.shape != x.shape:
-            raise ValueError(f"series[{ic!r}]: t and x differ in length ({t.size}, {x.size})")
-        keep = np.isfinite(t) & np.isfinite(x) & (t >= t_from)
-        if keep.sum() < 4:
-            raise ValueError(f"series[{ic!r}] has {int(keep.sum())} finite points at t >= t_from = {t_from}; need 4")
-        pts[ic] = (t[keep], x[keep])
+    pts = {ic: _points(t, x, t_from, f"series[{ic!r}]") for ic, (t, x) in series.items()}
     ics = sorted(pts)
     t_ref = min(float(pts[ic][0].min()) for ic in ics)
     span = max(float(pts[ic][0].max()) for ic in ics) - t_ref
@@ -703,13 +695,7 @@ def approach_fit(t: np.ndarray, x: np.ndarray, t_0: float, t_from: float = 0.0,
     RuntimeError
         If the fit fails or tau is not resolved (as :func:`pair_relaxation`).
     """
-    t, x = np.asarray(t, float).ravel(), np.asarray(x, float).ravel()
-    if t.shape != x.shape:
-        raise ValueError(f"t and x differ in length ({t.size}, {x.size})")
-    keep = np.isfinite(t) & np.isfinite(x) & (t >= t_from)
-    if keep.sum() < 4:
-        raise ValueError(f"{int(keep.sum())} finite points at t >= t_from = {t_from}; need 4")
-    t, x = t[keep], x[keep]
+    t, x = _points(t, x, t_from, "t, x")
     span = max(float(t.max() - t.min()), 1.0)
 
     def residuals(p):  # p = x_inf, x_0 - x_inf, tau
@@ -787,6 +773,17 @@ def relaxation_rows(ds, t_from: float = 2000.0, gap: float = 1.0, every: float =
                            "gap_now": apart[0], "rounds_to_gap": next((k for k, d in enumerate(apart) if d <= gap),
                                                                         None), "fit": fit})
     return rows
+
+
+def _points(t, x, t_from: float, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The finite (t, x) points at ``t >= t_from`` of a relaxation fit; at least 4, else ValueError naming ``name``."""
+    t, x = np.asarray(t, float).ravel(), np.asarray(x, float).ravel()
+    if t.shape != x.shape:
+        raise ValueError(f"{name}: t and x differ in length ({t.size}, {x.size})")
+    keep = np.isfinite(t) & np.isfinite(x) & (t >= t_from)
+    if keep.sum() < 4:
+        raise ValueError(f"{name} has {int(keep.sum())} finite points at t >= t_from = {t_from}; need 4")
+    return t[keep], x[keep]
 
 
 def _least_squares(residuals, start: list, tau_min: float, tau: int = 3):
