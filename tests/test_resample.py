@@ -57,6 +57,7 @@ def test_a_window_still_accelerating_is_sampled_on_and_the_level_one_is_kept(tmp
     assert sc.flow.sampled_enough(w)
     win = w.state["sample_window"]
     assert (win["first"], win["last"]) == (4, 13) and win["steady"] and abs(win["u_drift"]) < 0.01
+    assert abs(win["u_last"] - level(13)) < 0.05  # the last judged sample's mean velocity, for status
     w.state["stage"] = "done"
     files = products._sample_files(w.dir, w.state)
     assert [f.name for f in files] == [f"sample_{k:03d}.txt" for k in range(4, 14)]
@@ -148,6 +149,9 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
           "steady_at": 4520.0, "sample_window": win}
     row = run_status("r", sc, st)
     assert row["sample_window"] == win and row["t"] == 5720.0 and row["t_earliest"] == 5820.0
+    assert (row["u"], row["z_com"]) == (94.0, 58.9)  # a window recorded before its last sample's values were
+    now = run_status("r", sc, {**st, "sample_window": {**win, "u_last": 97.1, "z_com_last": 60.2}})
+    assert (now["u"], now["z_com"]) == (97.1, 60.2)  # the latest judged sample, not the flow stage's last chunk
     # what the cost page reads instead of parsing run names: the scene's R, phibar, start and the flow time
     assert (row["R"], row["phibar"], row["initial_condition"]) == (3, 0.5, "small_on_top")
     assert row["t_flow"] == 5720.0 - sc.flow.time_origin() == 5720.0 - sc.flow.settle_time

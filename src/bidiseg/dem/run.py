@@ -67,7 +67,7 @@ def status(root: Path) -> list[dict]:
         Per run directory, in name order: ``run``, ``tier``, ``stage``, ``t`` (simulated time reached) and
         ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s),
         ``n_atoms``, ``dt``, the last recorded mean down-slope velocity ``u`` and large-grain centre of mass
-        ``z_com`` of the flow stage,
+        ``z_com`` (box z): a resampling run's latest judged sample, else the flow stage's last chunk,
         ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
         or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
         end: steady at the next test, then its samples), ``resample`` (the scene's) and ``sample_window`` (a
@@ -129,6 +129,7 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
         The keys listed in :func:`status`.
     """
     hist = st.get("history") or []
+    last = st.get("sample_window") or {}  # a resampling run's latest judged sample, else the flow stage's last chunk
     t = hist[-1][0] if hist else None
     if st.get("stage") in ("sample", "done") and "stage_start" in st:  # sampling: one sample per sample_every
         t = st["stage_start"] + st.get("samples", 0) * sc.outputs.sample_every
@@ -140,7 +141,8 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
             "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "min_samples": sc.steady.min_samples,
             "wall": wall,
             "n_atoms": st.get("n_atoms"), "dt": sc.contact.dt,
-            "u": hist[-1][1] if hist else None, "z_com": hist[-1][2] if hist else None,
+            "u": last.get("u_last", hist[-1][1] if hist else None),
+            "z_com": last.get("z_com_last", hist[-1][2] if hist else None),
             "steady_at": st.get("steady_at"), "steady_test": test,
             "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t),
             "resample": sc.steady.resample, "sample_window": st.get("sample_window"),

@@ -314,8 +314,8 @@ class InclinedPlane(Flow):
         """Whether the sampling is over: ``n_samples`` taken (and ``steady.min_samples``), and with
         ``steady.resample`` the last ``n_samples`` level (:func:`bidiseg.steadiness.drift_test` on their dumps) or
         the flow time at its bound (``t_max + max(n_samples, min_samples) * sample_every``).  Records
-        ``state["sample_window"]``: the first and last sample judged, the test's numbers and whether the bound
-        ended it.
+        ``state["sample_window"]``: the first and last sample judged, the test's numbers, the last sample's mean
+        velocity and large-grain centre of mass (``u_last``, ``z_com_last``) and whether the bound ended it.
 
         Parameters
         ----------
@@ -346,6 +346,7 @@ class InclinedPlane(Flow):
         bound = worker.time() - self.time_origin() >= sc.steady.t_max + n_bound * o.sample_every - 1e-9
         st["sample_window"] = {"first": first, "last": st["samples"] - 1,
                                **{k: float(v) for k, v in test.items() if k != "steady"},
+                               "u_last": float(u[-1]), "z_com_last": float(z_com[-1]),
                                "steady": test["steady"], "bound": bool(bound and not test["steady"])}
         return bool(test["steady"] or bound)
 
