@@ -298,3 +298,30 @@ def test_a_declared_continuation_rekeys_only_its_run(monkeypatch):
     assert after["chute_R3_phi0.5_th25"].steady.min_samples == 26
     assert {k for k, s in after.items() if s.key() != before[k]} == {"chute_R3_phi0.5_th25"}
     assert catalogue.chute(3, 0.5, 25, "mini").steady.min_samples == 0  # per tier
+
+
+def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
+    """bidiseg.dem.run.projected_end on a stand-in run whose mean velocity relaxes (tau = 1000 time units, 10 per
+    sample) and is still rising over its first 14 samples: it stops later than now and the status line says
+    so; a run that does not resample, or has fewer samples than a window, has no projection."""
+    from bidiseg.cli import main
+    from bidiseg.dem.run import projected_end
+
+    sc = _scene()
+    w = _worker(tmp_path, sc, lambda k: 100.0 - 12.0 * np.exp(-k / 10.0) + 0.02 * np.sin(3 * k), 14)
+    (w.dir / "scene.json").write_text(json.dumps(sc.spec()))
+    st = {**w.state, "stage_start": sc.flow.settle_time + 900.0, "wall": 3600.0, "history": [],
+          "sample_window": {"first": 3, "last": 12, "com_drift": 0.0, "com_noise": 1.0, "u_drift": 0.04,
+                            "u_noise": 0.001, "steady": False, "bound": False}}
+    (w.dir / "state.json").write_text(json.dumps(st))
+    p = projected_end(w.dir)
+    assert p is not None and 0.9 < p["stopped"] and 1000 + 100 * 13 < p["t_stop"][1] < 1000 + 100 * 40
+    assert abs(p["u_inf"] - 100.0) < 1.0 and abs(p["tau"] - 1000.0) < 150 and p["hours"] > 0
+    assert main(["status", "--runs", str(tmp_path)]) == 0
+    assert "projected from its samples (u -> 100.0, tau 1" in capsys.readouterr().out
+    (w.dir / "state.json").write_text(json.dumps({**st, "samples": 9}))
+    assert projected_end(w.dir) is None
+    plain = _scene(resample=False)
+    (w.dir / "scene.json").write_text(json.dumps(plain.spec()))
+    (w.dir / "state.json").write_text(json.dumps(st))
+    assert projected_end(w.dir) is None

@@ -434,3 +434,26 @@ def test_one_start_relaxation_fit_recovers_its_approach():
         steadiness.approach_fit(t, u, 3680.0, t_from=5950.0)
     with pytest.raises(RuntimeError, match="tau"):
         steadiness.approach_fit(t, 99.0 + 0.3 * rng.standard_normal(t.size), 3680.0)
+
+
+def test_the_projected_stop_matches_the_rule_on_the_run_it_models():
+    """projected_stop against the rule applied to the whole true series: a velocity relaxing with tau = 1000 (noise
+    0.05) and a level centre of mass, seen for its first 12 samples, is projected to stop within two samples of
+    where first_level_window stops the full series; a flow that keeps accelerating linearly is not projected to
+    stop (no relaxation resolved, or no trial stops)."""
+    rng = np.random.default_rng(4)
+    t = 1000.0 + 100.0 * np.arange(60)
+    u = 100.0 - 12.0 * np.exp(-(t - t[0]) / 1000.0) + 0.05 * rng.standard_normal(t.size)
+    z = 60.0 + 0.3 * rng.standard_normal(t.size)
+    truth = t[steadiness.first_level_window(t, z, u, 10, min_samples=13)]
+    p = steadiness.projected_stop(t[:12], u[:12], z[:12], 100.0, t[-1], reps=100)
+    assert p["stopped"] > 0.9 and abs(p["t_stop"][1] - truth) <= 200.0, (p["t_stop"], truth)
+    assert abs(p["u"].x_inf - 100.0) < 1.0 and abs(p["u"].tau - 1000.0) < 200.0
+    line = 80.0 + 0.5 * np.arange(12) + 0.05 * rng.standard_normal(12)
+    try:
+        q = steadiness.projected_stop(t[:12], line, z[:12], 100.0, t[-1], reps=50)
+        assert q["stopped"] < 0.1
+    except RuntimeError as err:
+        assert "tau" in str(err)
+    with pytest.raises(ValueError, match="1000"):
+        steadiness.projected_stop(t[:12], u[:12], z[:12], 100.0, 1e6)

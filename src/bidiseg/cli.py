@@ -143,9 +143,24 @@ def _status(a: argparse.Namespace) -> int:
         if r.get("sample_window") is not None:
             steady += "; " + _window_text(r)
         print(f"{r['run']}: {r['stage']}, t = {t} of <= {r['t_bound']:.0f}, samples {r['samples']}/{r['n_samples']}, "
-              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{_time_left(r)}")
+              f"wall {r['wall'] / 3600:.2f} h{flow}{steady}{_time_left(r)}{_projection(None if a.inflight else runs / r['run'])}")
     print(f"{len(rows)} run(s) under {where}")
     return 0
+
+
+def _projection(d: Path | None) -> str:
+    """'; projected ...' for a local run still sampling under resampling (:func:`bidiseg.dem.run.projected_end`),
+    else '' (and for a checkpoint, ``d`` None: its dumps are packed)."""
+    from .dem.run import projected_end
+
+    if d is None or not (d / "dumps").is_dir():
+        return ""
+    p = projected_end(d)
+    if p is None:
+        return ""
+    lo, mid, hi = p["t_stop"]
+    return (f"; projected from its samples (u -> {p['u_inf']:.1f}, tau {p['tau']:.0f}): stops near flow t {mid:.0f} "
+            f"({lo:.0f}-{hi:.0f}, {100 * p['stopped']:.0f} % of trials before the bound), ~{p['hours']:.1f} h from now")
 
 
 def _window_text(r: dict) -> str:

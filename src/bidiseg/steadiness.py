@@ -28,7 +28,8 @@ __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "r
            "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
            "pair_trials", "continuation_rows", "PairRelaxation", "pair_relaxation",
-           "relaxation_rows", "approach_fit"]
+           "relaxation_rows", "approach_fit",
+           "projected_stop"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -707,6 +708,75 @@ def approach_fit(t: np.ndarray, x: np.ndarray, t_0: float, t_from: float = 0.0,
         raise RuntimeError(f"tau unresolved ({fit.x[2]:.0f} +- {se[2]:.0f}): no approach left to fit")
     rms = float(np.sqrt(np.mean(fit.fun ** 2)))
     return Approach(float(fit.x[0]), float(fit.x[0] + fit.x[1]), float(fit.x[2]), rms if sigma is None else sigma)
+
+
+def projected_stop(t: np.ndarray, u: np.ndarray, z_com: np.ndarray, every: float, t_bound: float, n: int = 10,
+                   reps: int = 200, seed: int = 0, judged: int | None = None) -> dict:
+    """When the resampling rule (:func:`first_level_window`) will stop a run still sampling, given its samples so
+    far: its velocity's relaxation fitted to them (:func:`approach_fit`; the centre of mass's too, else taken as
+    level at its last ``n`` samples' mean), future samples drawn from the fits with their residual noise, the rule
+    applied after each new sample, as the worker does (the windows already judged failed, so none ends before the
+    first sample not yet judged).  A projection by a model: a velocity that relaxes more slowly later stops later than this says.
+
+    Parameters
+    ----------
+    t, u, z_com : ndarray
+        The samples' times, mean down-slope velocities and large-grain centres of mass, in order (>= ``n``).
+    every : float
+        Time between samples.
+    t_bound : float
+        The run's bound (its last sample's time at most).
+    n : int
+        Samples per window.
+    reps : int
+        Trials, 1-10000.
+    seed : int
+        Seed of the noise.
+    judged : int, optional
+        How many of the samples the rule has judged (default all: the worker judges a window when its last
+        sample is taken, before the next run chunk).
+
+    Returns
+    -------
+    dict
+        ``t_stop`` (10th, 50th and 90th percentile of the stop time among trials that stop), ``stopped`` (the
+        fraction that stop before the bound), ``u`` and ``z_com`` (the fitted :class:`Approach`).
+
+    Raises
+    ------
+    ValueError
+        On fewer than ``n`` samples, ``reps`` out of range or more than 1000 samples to the bound.
+    RuntimeError
+        If the velocity's relaxation is not resolved by the samples.
+    """
+    t, u, z_com = (np.asarray(a, float).ravel() for a in (t, u, z_com))
+    if not (t.shape == u.shape == z_com.shape and t.size >= n >= 4):
+        raise ValueError(f"t, u, z_com must be one length >= n >= 4, got {t.size}, {u.size}, {z_com.size}, n = {n}")
+    if not 1 <= reps <= 10_000:
+        raise ValueError(f"reps must be within 1-10000, got {reps}")
+    judged = t.size if judged is None else int(judged)
+    if not 0 <= judged <= t.size:
+        raise ValueError(f"judged must be within 0-{t.size} (the samples given), got {judged}")
+    future = t[-1] + every * np.arange(1, int(np.floor((t_bound - t[-1]) / every + 1e-9)) + 1)
+    if t.size + future.size > 1000:
+        raise ValueError(f"every and t_bound give {t.size + future.size} samples; at most 1000")
+    ua = approach_fit(t, u, t_0=t[0])
+    try:
+        za = approach_fit(t, z_com, t_0=t[0])
+    except RuntimeError:  # level: no approach to fit
+        za = Approach(float(z_com[-n:].mean()), float(z_com[-n:].mean()), 1.0, float(z_com[-n:].std(ddof=1)))
+    ts = np.r_[t, future]
+    rng = np.random.default_rng(seed)
+    stops = np.full(reps, np.nan)
+    for r in range(reps):
+        uu = np.r_[u, ua.mean(future, t[0]) + ua.sigma * rng.standard_normal(future.size)]
+        zz = np.r_[z_com, za.mean(future, t[0]) + za.sigma * rng.standard_normal(future.size)]
+        last = first_level_window(ts, zz, uu, n, min_samples=judged + 1)
+        if last is not None:
+            stops[r] = ts[last]
+    ok = np.isfinite(stops)
+    q = np.percentile(stops[ok], [10, 50, 90]) if ok.any() else np.full(3, np.nan)
+    return {"t_stop": tuple(float(v) for v in q), "stopped": float(ok.mean()), "u": ua, "z_com": za}
 
 
 def relaxation_rows(ds, t_from: float = 2000.0, gap: float = 1.0, every: float = 100.0, n: int = 10) -> list[dict]:

@@ -9,12 +9,14 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
 from .scene import Scene
 
 __all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "run_time_left",
+           "projected_end",
            "adopt", "regenerate"]
 
 
@@ -170,6 +172,45 @@ def run_time_left(row: dict) -> tuple[float, float] | None:
         return None
     end = row["t_earliest"] if row["stage"] == "sample" and not row.get("resample") else row["t_bound"]
     return (max(row["t_earliest"] - row["t"], 0) / row["rate"] / 3600, max(end - row["t"], 0) / row["rate"] / 3600)
+
+
+def projected_end(d: Path) -> dict | None:
+    """Where a resampling run still sampling will stop, projected from its own samples
+    (:func:`bidiseg.steadiness.projected_stop`: its velocity's relaxation fitted to them, the rule applied to
+    simulated further samples), and the wall hours to it at the run's rate so far.
+
+    Parameters
+    ----------
+    d : Path
+        A run directory (with its sample dumps).
+
+    Returns
+    -------
+    dict or None
+        ``t_stop`` (10th, 50th, 90th percentile, flow time), ``stopped`` (fraction of trials stopping before the
+        bound), ``u_inf`` and ``tau`` of the velocity fit, ``hours`` (to the median, at the run's rate); None for
+        a run not sampling under resampling, with fewer than ``n_samples`` samples, or whose velocity's relaxation
+        the samples do not resolve.
+    """
+    from .. import steadiness
+    from .products import sample_stats
+
+    sc = Scene.from_spec(json.loads((d / "scene.json").read_text()))
+    st = json.loads((d / "state.json").read_text())
+    o = sc.outputs
+    if st.get("stage") != "sample" or not sc.steady.resample or st.get("samples", 0) < o.n_samples:
+        return None
+    t, u, z = sample_stats(d, sc, range(st["samples"]))
+    bound = sc.steady.t_max + max(o.n_samples, sc.steady.min_samples) * o.sample_every
+    try:
+        judged = (st.get("sample_window") or {}).get("last", st["samples"] - 2) + 1  # the latest may be unjudged
+        p = steadiness.projected_stop(t, u, z, o.sample_every, bound, n=o.n_samples, judged=judged)
+    except (RuntimeError, ValueError):
+        return None
+    rate = run_status(d.name, sc, st)["rate"]
+    hours = (p["t_stop"][1] - t[-1]) / rate / 3600 if rate and np.isfinite(p["t_stop"][1]) else float("nan")
+    return {"t_stop": p["t_stop"], "stopped": p["stopped"], "u_inf": p["u"].x_inf, "tau": p["u"].tau,
+            "hours": hours}
 
 
 def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
