@@ -321,6 +321,13 @@ def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
     assert "projected from its samples (u -> 100.0, tau 1" in capsys.readouterr().out
     (w.dir / "state.json").write_text(json.dumps({**st, "samples": 9}))
     assert projected_end(w.dir) is None
+    # a pair sampled on to 24 samples, its velocity level from ~sample 8 (tau = 3 samples): no window ends before
+    # the 24th, whatever its last judgement (window 3-12, before the continuation) said
+    more = _more(sc, 24)
+    fast = _worker(tmp_path / "more", more, lambda k: 100.0 - 12.0 * np.exp(-k / 3.0) + 0.02 * np.sin(3 * k), 18)
+    (fast.dir / "scene.json").write_text(json.dumps(more.spec()))
+    (fast.dir / "state.json").write_text(json.dumps({**st, "samples": 18}))
+    assert projected_end(fast.dir)["t_stop"][0] == 1000 + 100 * 23
     plain = _scene(resample=False)
     (w.dir / "scene.json").write_text(json.dumps(plain.spec()))
     (w.dir / "state.json").write_text(json.dumps(st))

@@ -159,8 +159,11 @@ def _projection(d: Path | None) -> str:
     if p is None:
         return ""
     lo, mid, hi = p["t_stop"]
-    return (f"; projected from its samples (u -> {p['u_inf']:.1f}, tau {p['tau']:.0f}): stops near flow t {mid:.0f} "
-            f"({lo:.0f}-{hi:.0f}, {100 * p['stopped']:.0f} % of trials before the bound), ~{p['hours']:.1f} h from now")
+    head = f"; projected from its samples (u -> {p['u_inf']:.1f}, tau {p['tau']:.0f}): "
+    if not p["stopped"]:
+        return head + "no stop before its bound"
+    return (head + f"stops near flow t {mid:.0f} ({lo:.0f}-{hi:.0f}, {100 * p['stopped']:.0f} % of trials before "
+            f"the bound), ~{p['hours']:.1f} h after its last sample")
 
 
 def _window_text(r: dict) -> str:

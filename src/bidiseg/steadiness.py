@@ -725,7 +725,7 @@ def projected_stop(t: np.ndarray, u: np.ndarray, z_com: np.ndarray, every: float
     every : float
         Time between samples.
     t_bound : float
-        The run's bound (its last sample's time at most).
+        The run's bound: as in the worker, its last sample is the first at or past it.
     n : int
         Samples per window.
     reps : int
@@ -733,8 +733,9 @@ def projected_stop(t: np.ndarray, u: np.ndarray, z_com: np.ndarray, every: float
     seed : int
         Seed of the noise.
     judged : int, optional
-        How many of the samples the rule has judged (default all: the worker judges a window when its last
-        sample is taken, before the next run chunk).
+        How many samples the rule has judged (default all: the worker judges a window when its last sample is
+        taken, before the next run chunk); no window ends before sample ``judged + 1``.  It may exceed the samples
+        given: a start sampled on (``Steady.min_samples``) judges none before its ``min_samples``-th.
 
     Returns
     -------
@@ -755,9 +756,9 @@ def projected_stop(t: np.ndarray, u: np.ndarray, z_com: np.ndarray, every: float
     if not 1 <= reps <= 10_000:
         raise ValueError(f"reps must be within 1-10000, got {reps}")
     judged = t.size if judged is None else int(judged)
-    if not 0 <= judged <= t.size:
-        raise ValueError(f"judged must be within 0-{t.size} (the samples given), got {judged}")
-    future = t[-1] + every * np.arange(1, int(np.floor((t_bound - t[-1]) / every + 1e-9)) + 1)
+    if judged < 0:
+        raise ValueError(f"judged must be >= 0, got {judged}")
+    future = t[-1] + every * np.arange(1, max(int(np.ceil((t_bound - t[-1]) / every - 1e-9)), 0) + 1)
     if t.size + future.size > 1000:
         raise ValueError(f"every and t_bound give {t.size + future.size} samples; at most 1000")
     ua = approach_fit(t, u, t_0=t[0])

@@ -143,14 +143,19 @@ def run_status(name: str, sc: Scene, st: dict) -> dict:
             "samples": st.get("samples", 0), "n_samples": sc.outputs.n_samples, "min_samples": sc.steady.min_samples,
             "wall": wall,
             "n_atoms": st.get("n_atoms"), "dt": sc.contact.dt,
-            "u": last.get("u_last", hist[-1][1] if hist else None),
-            "z_com": last.get("z_com_last", hist[-1][2] if hist else None),
+            "u": _finite(last.get("u_last"), hist[-1][1] if hist else None),
+            "z_com": _finite(last.get("z_com_last"), hist[-1][2] if hist else None),
             "steady_at": st.get("steady_at"), "steady_test": test,
             "rate": t / wall if t and wall > 0 else None, "t_earliest": _earliest_end(sc, st, t),
             "resample": sc.steady.resample, "sample_window": st.get("sample_window"),
             "R": sc.particles.R, "phibar": sc.particles.phibar,
             "initial_condition": getattr(sc.flow, "initial_condition", None),
             "t_flow": None if t is None else t - sc.flow.time_origin()}
+
+
+def _finite(value, fallback):
+    """``value`` when it is a finite number, else ``fallback`` (a window recorded without velocities has NaN)."""
+    return value if isinstance(value, (int, float)) and np.isfinite(value) else fallback
 
 
 def run_time_left(row: dict) -> tuple[float, float] | None:
@@ -200,12 +205,13 @@ def projected_end(d: Path) -> dict | None:
     o = sc.outputs
     if st.get("stage") != "sample" or not sc.steady.resample or st.get("samples", 0) < o.n_samples:
         return None
-    t, u, z = sample_stats(d, sc, range(st["samples"]))
-    bound = sc.steady.t_max + max(o.n_samples, sc.steady.min_samples) * o.sample_every
+    n_bound = max(o.n_samples, sc.steady.min_samples)  # no window is judged before this many samples
+    bound = sc.steady.t_max + n_bound * o.sample_every
+    judged = max((st.get("sample_window") or {}).get("last", st["samples"] - 2) + 1, n_bound - 1)
     try:
-        judged = (st.get("sample_window") or {}).get("last", st["samples"] - 2) + 1  # the latest may be unjudged
+        t, u, z = sample_stats(d, sc, range(st["samples"]))
         p = steadiness.projected_stop(t, u, z, o.sample_every, bound, n=o.n_samples, judged=judged)
-    except (RuntimeError, ValueError):
+    except (RuntimeError, ValueError, OSError):
         return None
     rate = run_status(d.name, sc, st)["rate"]
     hours = (p["t_stop"][1] - t[-1]) / rate / 3600 if rate and np.isfinite(p["t_stop"][1]) else float("nan")
