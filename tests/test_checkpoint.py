@@ -11,6 +11,15 @@ from bidiseg import cli
 from bidiseg.dem import checkpoint
 
 
+@pytest.fixture(autouse=True)
+def _no_declared_continuations(monkeypatch):
+    """These tests build scenes from the catalogue's deep R = 3 chute and set ``min_samples`` themselves: the
+    continuations declared for the real runs (``catalogue.CONTINUED``) must not leak into them."""
+    from bidiseg.dem import catalogue
+
+    monkeypatch.setattr(catalogue, "CONTINUED", {})
+
+
 def _fake_run(root, name="chute_R6_phi0.5_th25-deep-0123456789abcdef", stage="flow", with_sha=True):
     d = root / name
     (d / "dumps").mkdir(parents=True)

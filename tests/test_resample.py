@@ -14,6 +14,16 @@ from test_two_sided import _dump
 from bidiseg.dem import catalogue, products
 from bidiseg.dem.run import adopt, run_dir
 
+
+@pytest.fixture(autouse=True)
+def _no_declared_continuations(monkeypatch):
+    """These tests build scenes from the catalogue's deep R = 3 chute and set ``min_samples`` themselves: the
+    continuations declared for the real runs (``catalogue.CONTINUED``) must not leak into them."""
+    from bidiseg.dem import catalogue
+
+    monkeypatch.setattr(catalogue, "CONTINUED", {})
+
+
 N = 10
 
 
