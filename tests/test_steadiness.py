@@ -457,3 +457,18 @@ def test_the_projected_stop_matches_the_rule_on_the_run_it_models():
         assert "tau" in str(err)
     with pytest.raises(ValueError, match="1000"):
         steadiness.projected_stop(t[:12], u[:12], z[:12], 100.0, 1e6)
+
+
+def test_pair_summary_counts_what_the_trials_say():
+    """The cost page's row from hand-made trial arrays: certified fractions, and medians over the certified only."""
+    first = {"certified": np.array([True, False, False, False])}
+    on = {"certified": np.array([True, True, False, True]), "rounds": np.array([0, 1, 3, 2]),
+          "gap": np.array([0.2, 0.4, 2.0, 0.6]), "worst_left": np.array([0.1, 0.3, 1.5, 0.5]),
+          "t_stop": np.array([5000.0, 6000.0, np.nan, 7000.0])}
+    row = steadiness.pair_summary(first, on)
+    assert row["certified at the first look"] == 0.25 and row["certified within 1 round"] == 0.5
+    assert row["certified within 3 rounds"] == 0.75 and row["rounds when certified, median"] == 1.0
+    assert row["gap when certified, median d^s"] == 0.4 and row["further start from steady when certified, median d^s"] == 0.3
+    assert row["later window end, median"] == 6000.0
+    none = steadiness.pair_summary(first, {**on, "certified": np.zeros(4, bool)})
+    assert none["certified within 3 rounds"] == 0 and np.isnan(none["gap when certified, median d^s"])

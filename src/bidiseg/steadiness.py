@@ -29,7 +29,7 @@ __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "r
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
            "pair_trials", "continuation_rows", "PairRelaxation", "pair_relaxation",
            "relaxation_rows", "approach_fit",
-           "projected_stop"]
+           "projected_stop", "pair_summary"]
 
 #: how many standard errors count as "within the noise"
 K_SIGMA = 2.0
@@ -619,8 +619,9 @@ def pair_relaxation(series: dict, t_from: float = 0.0) -> PairRelaxation:
 
     What a single start's rate test cannot see (:func:`continuation`), two starts from either side measure: how far
     each still is from the value they share, and how fast they close.  The standard errors take the points as
-    independent; a flow-stage history recorded every 40 time units is correlated over ~100, so they are too small
-    by up to ~1.6x.  A pair that is not converging to one value shows in ``split`` (the fit with one value
+    independent (right for white noise: tests/test_steadiness.py); the R = 3, phibar = 0.5 pair's history
+    residuals, every 40 time units, have lag-1 correlations of -0.24 and -0.69 (measured 2026-12-17), so they are
+    not too small on that account.  A pair that is not converging to one value shows in ``split`` (the fit with one value
     per start), not in ``rms``: the one-value fit absorbs a difference into a longer tau.  A pair already level
     (no approach left to fit) has no tau: the fit raises rather than report one.
 
@@ -996,6 +997,36 @@ def _cg_noise(rng: np.random.Generator, rows: int, sd: np.ndarray, dz: float, c:
                              mode="constant")
     smooth = gaussian_filter1d(rng.standard_normal((rows, len(sd))), c / dz, axis=1, mode="reflect")
     return smooth / np.sqrt(np.sum(unit**2)) * sd
+
+
+def pair_summary(first: dict, sampled_on: dict) -> dict:
+    """The cost page's row for :func:`pair_trials`: ``first`` run with ``rounds=0``, ``sampled_on`` with the most
+    rounds (same models and seed).
+
+    Parameters
+    ----------
+    first, sampled_on : dict
+        :func:`pair_trials` results without and with sampling on.
+
+    Returns
+    -------
+    dict
+        ``certified at the first look``, ``certified within 1 round``, ``certified within 3 rounds`` (fractions of
+        trials), ``rounds when certified, median``, ``gap when certified, median d^s``, ``further start from steady
+        when certified, median d^s`` and ``later window end, median`` (NaN where none is certified or judged).
+    """
+    c = sampled_on["certified"]
+
+    def median(a):
+        return float(np.nanmedian(a[c])) if c.any() else float("nan")
+
+    return {"certified at the first look": float(first["certified"].mean()),
+            "certified within 1 round": float(np.mean(c & (sampled_on["rounds"] <= 1))),
+            "certified within 3 rounds": float(c.mean()), "rounds when certified, median": median(sampled_on["rounds"]),
+            "gap when certified, median d^s": median(sampled_on["gap"]),
+            "further start from steady when certified, median d^s": median(sampled_on["worst_left"]),
+            "later window end, median": float(np.nanmedian(sampled_on["t_stop"]))
+            if np.isfinite(sampled_on["t_stop"]).any() else float("nan")}
 
 
 def pair_trials(z_a: Approach, z_b: Approach, samples: np.ndarray, z: np.ndarray, t_0: float, t_end: float,
