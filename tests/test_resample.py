@@ -313,7 +313,8 @@ def test_a_declared_continuation_rekeys_only_its_run(monkeypatch):
 def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
     """bidiseg.dem.run.projected_end on a stand-in run whose mean velocity relaxes (tau = 1000 time units, 10 per
     sample) and is still rising over its first 14 samples: it stops later than now and the status line says
-    so; a run that does not resample, or has fewer samples than a window, has no projection."""
+    so; one rising on a straight line has none and the status line says why; a run that does not resample, or has
+    fewer samples than a window, has no projection."""
     from bidiseg.cli import main
     from bidiseg.dem.run import projected_end
 
@@ -338,6 +339,16 @@ def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
     (fast.dir / "scene.json").write_text(json.dumps(more.spec()))
     (fast.dir / "state.json").write_text(json.dumps({**st, "samples": 18}))
     assert projected_end(fast.dir)["t_stop"][0] == 1000 + 100 * 23
+    # still rising on a straight line (the deep R = 3 large-on-top start at its 26th sample): no relaxation to
+    # project from, and the status line says why instead of saying nothing
+    lin = _worker(tmp_path / "lin", sc, lambda k: 80.0 + 0.4 * k + 0.02 * np.sin(3 * k), 14)
+    (lin.dir / "scene.json").write_text(json.dumps(sc.spec()))
+    (lin.dir / "state.json").write_text(json.dumps(st))
+    p = projected_end(lin.dir)
+    assert "tau unresolved" in p["why"] and np.isnan(p["t_stop"]).all() and np.isnan(p["hours"])
+    capsys.readouterr()
+    assert main(["status", "--runs", str(tmp_path / "lin")]) == 0
+    assert "no projection from its samples: " in capsys.readouterr().out
     plain = _scene(resample=False)
     (w.dir / "scene.json").write_text(json.dumps(plain.spec()))
     (w.dir / "state.json").write_text(json.dumps(st))

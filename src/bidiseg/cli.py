@@ -158,6 +158,8 @@ def _projection(d: Path | None) -> str:
     p = projected_end(d)
     if p is None:
         return ""
+    if "why" in p:
+        return f"; no projection from its samples: {p['why']}"
     lo, mid, hi = p["t_stop"]
     head = f"; projected from its samples (u -> {p['u_inf']:.1f}, tau {p['tau']:.0f}): "
     if not p["stopped"]:

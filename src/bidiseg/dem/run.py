@@ -193,9 +193,10 @@ def projected_end(d: Path) -> dict | None:
     -------
     dict or None
         ``t_stop`` (10th, 50th, 90th percentile, flow time), ``stopped`` (fraction of trials stopping before the
-        bound), ``u_inf`` and ``tau`` of the velocity fit, ``hours`` (to the median, at the run's rate); None for
-        a run not sampling under resampling, with fewer than ``n_samples`` samples, or whose velocity's relaxation
-        the samples do not resolve.
+        bound), ``u_inf`` and ``tau`` of the velocity fit, ``hours`` (to the median, at the run's rate); when the
+        samples do not resolve the velocity's relaxation (still rising on a straight line, say) or a dump cannot
+        be read, these are NaN and ``why`` gives the reason; None for a run not sampling under resampling or with fewer than
+        ``n_samples`` samples.
     """
     from .. import steadiness
     from .products import sample_stats
@@ -211,8 +212,9 @@ def projected_end(d: Path) -> dict | None:
     try:
         t, u, z = sample_stats(d, sc, range(st["samples"]))
         p = steadiness.projected_stop(t, u, z, o.sample_every, bound, n=o.n_samples, judged=judged)
-    except (RuntimeError, ValueError, OSError):
-        return None
+    except (RuntimeError, ValueError, OSError) as e:  # e.g. the velocity's relaxation unresolved: say so
+        return {"t_stop": (np.nan,) * 3, "stopped": np.nan, "u_inf": np.nan, "tau": np.nan, "hours": np.nan,
+                "why": str(e)}
     rate = run_status(d.name, sc, st)["rate"]
     hours = (p["t_stop"][1] - t[-1]) / rate / 3600 if rate and np.isfinite(p["t_stop"][1]) else float("nan")
     return {"t_stop": p["t_stop"], "stopped": p["stopped"], "u_inf": p["u"].x_inf, "tau": p["u"].tau,
