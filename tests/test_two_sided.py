@@ -345,18 +345,23 @@ def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypa
 
 
 def test_status_reports_each_run_from_its_files(tmp_path, capsys):
-    """`bidiseg status`: stage, time, samples, flow of each run; an unreadable directory is named, not fatal."""
+    """`bidiseg status`: stage, time, samples, flow of each run; an unreadable directory is named, not fatal, and one
+    still settling (no state saved yet) is called starting."""
     from bidiseg import cli
     from bidiseg.dem.run import status
 
     d = _fake_run(tmp_path, "small_on_top", seed=1)
     (tmp_path / "broken").mkdir()
+    settling = tmp_path / "settling"  # placed and settling: a scene, no state saved yet
+    settling.mkdir()
+    (settling / "scene.json").write_text((d / "scene.json").read_text())
     rows = status(tmp_path)
-    assert [r["run"] for r in rows] == ["broken", d.name]
+    assert [r["run"] for r in rows] == ["broken", d.name, "settling"]
     assert rows[0]["stage"].startswith("unreadable") and rows[1]["stage"] == "done"
+    assert rows[2]["stage"] == "starting (no state saved yet)"
     assert rows[1]["u"] == 20.0 + 64 and rows[1]["samples"] == 0
     assert cli.main(["status", "--runs", str(tmp_path)]) == 0
-    assert "2 run(s)" in capsys.readouterr().out
+    assert "3 run(s)" in capsys.readouterr().out
     assert cli.main(["status", "--runs", str(tmp_path / "nope")]) == 2
 
 
