@@ -172,6 +172,8 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     assert _window_text(row).startswith("samples 2-10:")
     cont = run_status("r", _more(sc, 26), {**st, "sample_window": {**win, "steady": True}})
     assert _window_text(cont).endswith("level (judged last; sampling on to 26 samples)")  # not yet judged again
+    # an old record (no "last") seen after more samples: still the 10 samples it judged, not up to the latest
+    assert _window_text({**cont, "samples": 17}).startswith("samples 2-11:")
     assert cont["t_earliest"] == 4520.0 + 26 * 100.0
     fewest, most = run_time_left(row)
     assert most > 10 * fewest  # the end is open: up to the bound

@@ -174,7 +174,7 @@ def _window_text(r: dict) -> str:
     verdict = "level" if win["steady"] else ("at the bound" if win["bound"] else "sampling on")
     if r.get("stage") == "sample" and r.get("min_samples", 0) > r["samples"]:  # a pair sampled on: not judged yet
         verdict += f" (judged last; sampling on to {r['min_samples']} samples)"
-    last = win.get("last", r["samples"] - 1)  # judged after each sample: the latest may not be judged yet
+    last = win.get("last", win["first"] + r["n_samples"] - 1)  # records before "last" was kept: one window long
     return (f"samples {win['first']}-{last}: mean u drifts {100 * win['u_drift']:+.1f} %, large COM "
             f"{win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s: {verdict}")
 
