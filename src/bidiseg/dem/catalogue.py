@@ -76,9 +76,10 @@ TIERS: dict[str, dict] = {
 #: (dem.deck.NEIGHBOR_SKIN, 2026-12-16): 1.47 and 1.53 M per 40-time-unit chunk, 1.15 M before it.
 DEEP_THROUGHPUT = 1.4e6
 
-#: flow time before the samples of a deep priority run, per size ratio, as measured (session 8): the small-on-top
-#: phibar = 0.5 runs passed the steady detector at t = 1560 (R = 6) and 4520 (R = 3); for cost estimates only
-DEEP_FLOW_TIME = {3: 5000.0, 6: 2000.0}
+#: flow time before the last 10 samples of a deep priority run, per size ratio, as measured on the small-on-top
+#: phibar = 0.5 runs: they passed the steady detector at t = 4520 (R = 3) and 1560 (R = 6) and sampled on until their
+#: last ten samples were level, to t = 6040 and 4880 (2026-12-17); for cost estimates only
+DEEP_FLOW_TIME = {3: 5000.0, 6: 3900.0}
 
 #: the deep tier's priority runs (issue 13): either side of phi_n at both size ratios, each from both starts
 DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
