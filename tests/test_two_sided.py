@@ -228,7 +228,8 @@ def test_archiving_a_deep_series_counts_each_start(tmp_path):
     root.mkdir()
     _fake_run(runs, "small_on_top", seed=1)
     log = graph.archive_finished("deep", runs, root)
-    assert any("profiles_R3_theta25" in line and "missing" in line for line in log), log
+    line = next(line for line in log if "profiles_R3_theta25" in line)
+    assert "1 run(s) at phibar [0.5]; missing " in line and "0.5 large_on_top" in line, log  # the start it lacks
     ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
     assert "chute_R3_phi0.5_th25_largetop" in json.loads(ds.attrs["missing_runs"])
     assert 0.5 in json.loads(ds.attrs["missing_phibar"])

@@ -715,7 +715,8 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     Returns
     -------
     list of str
-        One line per product stored (complete, or the phibar it lacks, with the merge's decisions).
+        One line per product stored: its runs and phibar, and complete or the runs it lacks (phibar and start),
+        with the merge's decisions.
     """
     from .dem.run import run_dir, state
 
@@ -754,7 +755,9 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
         ds.attrs["missing_runs"] = json.dumps(sorted(sc.name for sc in lacking))
         data.save(ds, need.dataset, rel, dict(need.sel, tier=tier), root,
                   key=None if missing else product_key(need, tier))
-        log.append(f"{rel}: {len(have)} runs" + (f", missing phibar {missing}" if missing else ", complete")
+        lack = ", ".join(f"{sc.particles.phibar:g} {sc.flow.initial_condition}" for sc in lacking)
+        log.append(f"{rel}: {len(held)} run(s) at phibar {have}"
+                   + (f"; missing {len(lacking)} run(s): {lack}" if missing else ", complete")
                    + "".join(f"\n    {m}" for m in merged))
     if log:
         store_fits(tier, root)
