@@ -359,7 +359,7 @@ def test_status_reports_each_run_from_its_files(tmp_path, capsys):
     rows = status(tmp_path)
     assert [r["run"] for r in rows] == ["broken", d.name, "settling"]
     assert rows[0]["stage"].startswith("unreadable") and rows[1]["stage"] == "done"
-    assert rows[2]["stage"] == "starting (no state saved yet)"
+    assert rows[2]["stage"] == "starting (placed, no worker running; no state saved yet)"
     assert rows[1]["u"] == 20.0 + 64 and rows[1]["samples"] == 0
     assert cli.main(["status", "--runs", str(tmp_path)]) == 0
     assert "3 run(s)" in capsys.readouterr().out

@@ -76,14 +76,16 @@ def status(root: Path) -> list[dict]:
         resampled run's last judgement of its latest samples, or None), the scene's ``R``, ``phibar`` and
         ``initial_condition`` (None for a flow without one), and ``t_flow`` (``t`` from the flow's time origin, as
         products count it).  A directory without a readable scene or state is
-        listed with its ``stage`` as the reason (a scene without a state yet: ``starting``).
+        listed with its ``stage`` as the reason (a scene without a state yet: ``starting``, and whether a worker is
+        running in it).
     """
     rows = []
     for d in sorted(p for p in Path(root).iterdir() if p.is_dir()):
         try:
             sc = Scene.from_spec(json.loads((d / "scene.json").read_text()))
-            if not (d / "state.json").exists():  # placed, settling: the worker saves its state after its first chunk
-                rows.append({"run": d.name, "stage": "starting (no state saved yet)"})
+            if not (d / "state.json").exists():  # placed: the worker saves its state after its first chunk
+                how = "settling, worker running" if _worker_running(d) else "placed, no worker running"
+                rows.append({"run": d.name, "stage": f"starting ({how}; no state saved yet)"})
                 continue
             st = json.loads((d / "state.json").read_text())
         except (OSError, ValueError, KeyError, TypeError) as err:
