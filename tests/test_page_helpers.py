@@ -82,6 +82,13 @@ def test_flux_points_recover_the_flux_of_a_model_profile():
     inner = (pts[:, 0] > 0.05) & (pts[:, 0] < 0.95)
     assert np.allclose(pts[inner, 1], flux(pts[inner, 0]), atol=2e-3)
     assert fitting.thin(np.arange(10.0), 5.0).tolist() == [0, 5]  # the paper's spacing at R = 6
+    # a two-start series: its mean phi_s runs on above its mean h where one start's surface is higher
+    tail = ds.copy(deep=True)
+    tail["h"].loc[{"phibar": 0.4}] = h = float(ds.h.sel(phibar=0.4)) - 1.5
+    assert np.isfinite(tail.phi_s.sel(phibar=0.4).values[ds.z.values > h]).any()
+    cut = tail.copy(deep=True)
+    cut["phi_s"] = cut.phi_s.where(cut.z <= h)
+    assert np.array_equal(claims.flux_points(tail, 0.4), claims.flux_points(cut, 0.4))  # the tail is not data
 
 
 def test_inventory_lists_each_page_with_data(tmp_path):

@@ -1289,8 +1289,11 @@ def flux_points(ds, phibar: float) -> np.ndarray:
     """
     from . import fitting
 
-    p = ds.phi_s.sel(phibar=phibar).values
-    f = fitting.extract_flux(ds.z.values, p, float(ds.h.sel(phibar=phibar)), D0=paper.D0, dz=1.0)
+    h = float(ds.h.sel(phibar=phibar))
+    # data at z <= h only, as the fit takes it (fitting.select): a two-start series' phi_s, the mean of its starts,
+    # runs on above its mean h where one start's surface is higher (deep R = 3, phibar = 0.5: to 100.2 at h 99.9)
+    p = np.where(ds.z.values <= h, ds.phi_s.sel(phibar=phibar).values, np.nan)
+    f = fitting.extract_flux(ds.z.values, p, h, D0=paper.D0, dz=1.0)
     keep = np.isfinite(f) & np.isfinite(p)
     sel = fitting.thin(ds.z.values[keep], paper.FIT_SPACING[int(ds.attrs["R"])])
     return np.column_stack([p[keep][sel], f[keep][sel]])
