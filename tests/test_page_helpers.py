@@ -88,7 +88,8 @@ def test_flux_points_recover_the_flux_of_a_model_profile():
     assert np.isfinite(tail.phi_s.sel(phibar=0.4).values[ds.z.values > h]).any()
     cut = tail.copy(deep=True)
     cut["phi_s"] = cut.phi_s.where(cut.z <= h)
-    assert np.array_equal(claims.flux_points(tail, 0.4), claims.flux_points(cut, 0.4))  # the tail is not data
+    got = claims.flux_points(tail, 0.4)
+    assert len(got) > 3 and np.array_equal(got, claims.flux_points(cut, 0.4))  # the tail above h is not data
 
 
 def test_inventory_lists_each_page_with_data(tmp_path):
