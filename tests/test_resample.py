@@ -332,6 +332,12 @@ def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
     assert abs(p["u_inf"] - 100.0) < 1.0 and abs(p["tau"] - 1000.0) < 150 and p["hours"] > 0
     assert main(["status", "--runs", str(tmp_path)]) == 0
     assert "projected from its samples (u -> 100.0, tau 1" in capsys.readouterr().out
+    # restored from a checkpoint: the dumps before its window (3) are not in the run directory; projected from the
+    # samples it holds, the same stop
+    for i in range(3):
+        (w.dir / "dumps" / f"sample_{i:03d}.txt").unlink()
+    q = projected_end(w.dir)
+    assert "why" not in q and abs(q["t_stop"][1] - p["t_stop"][1]) <= 200 and abs(q["u_inf"] - 100.0) < 1.0
     (w.dir / "state.json").write_text(json.dumps({**st, "samples": 9}))
     assert projected_end(w.dir) is None
     # a pair sampled on to 24 samples, its velocity level from ~sample 8 (tau = 3 samples): no window ends before

@@ -214,9 +214,10 @@ def projected_end(d: Path) -> dict | None:
     n_bound = max(o.n_samples, sc.steady.min_samples)  # no window is judged before this many samples
     bound = sc.steady.t_max + n_bound * o.sample_every
     judged = max((st.get("sample_window") or {}).get("last", st["samples"] - 2) + 1, n_bound - 1)
+    first = _first_kept(d, st)  # a run restored from a checkpoint lacks the dumps before its window
     try:
-        t, u, z = sample_stats(d, sc, range(st["samples"]))
-        p = steadiness.projected_stop(t, u, z, o.sample_every, bound, n=o.n_samples, judged=judged)
+        t, u, z = sample_stats(d, sc, range(first, st["samples"]))
+        p = steadiness.projected_stop(t, u, z, o.sample_every, bound, n=o.n_samples, judged=judged - first)
     except (RuntimeError, ValueError, OSError) as e:  # e.g. the velocity's relaxation unresolved: say so
         return {"t_stop": (np.nan,) * 3, "stopped": np.nan, "u_inf": np.nan, "tau": np.nan, "hours": np.nan,
                 "why": str(e)}
@@ -224,6 +225,17 @@ def projected_end(d: Path) -> dict | None:
     hours = (p["t_stop"][1] - t[-1]) / rate / 3600 if rate and np.isfinite(p["t_stop"][1]) else float("nan")
     return {"t_stop": p["t_stop"], "stopped": p["stopped"], "u_inf": p["u"].x_inf, "tau": p["u"].tau,
             "hours": hours}
+
+
+def _first_kept(d: Path, st: dict) -> int:
+    """The first sample from which a run directory holds every sample dump to its last: 0, or for a run restored
+    from a checkpoint (which leaves out the dumps before its window, :mod:`bidiseg.dem.checkpoint`) its window's
+    first sample."""
+    have = {p.name for p in (d / "dumps").glob("sample_*.txt")}
+    first = st["samples"]
+    while first > 0 and f"sample_{first - 1:03d}.txt" in have:
+        first -= 1
+    return first
 
 
 def _earliest_end(scene: Scene, st: dict, t: float | None) -> float | None:
