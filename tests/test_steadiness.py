@@ -472,3 +472,30 @@ def test_pair_summary_counts_what_the_trials_say():
     assert row["later window end, median"] == 6000.0
     none = steadiness.pair_summary(first, {**on, "certified": np.zeros(4, bool)})
     assert none["certified within 3 rounds"] == 0 and np.isnan(none["gap when certified, median d^s"])
+
+
+def test_held_by_names_exactly_the_parts_drift_test_failed():
+    """steadiness.held_by on windows drawn across both tests' thresholds: empty exactly when drift_test passed,
+    the centre of mass named exactly when its drift lies outside its 99 % interval, the velocity exactly when its
+    drift plus 99 % error exceeds U_DRIFT_TOL (the status line's reason for sampling on)."""
+    rng = np.random.default_rng(3)
+    t = 100.0 * np.arange(10)
+    seen = set()
+    for _ in range(400):
+        z = 61.0 + rng.uniform(-1.5, 1.5) * t / t[-1] + rng.uniform(0.05, 0.6) * rng.standard_normal(10)
+        u = 100.0 * (1 + rng.uniform(-0.03, 0.03) * t / t[-1]) + rng.uniform(0.02, 0.5) * rng.standard_normal(10)
+        d = steadiness.drift_test(t, z, u)
+        held = steadiness.held_by(d, 10)
+        assert (not held) == d["steady"]
+        crit = steadiness.com_drift(t, z)[2]
+        assert ("centre of mass" in held) == (abs(d["com_drift"]) > crit * d["com_noise"])
+        assert ("velocity" in held) == (not steadiness.velocity_drift(t, u)[2])
+        seen.add(tuple(sorted(held)))
+    assert seen == {(), ("centre of mass",), ("velocity",), ("centre of mass", "velocity")}  # every case drawn
+    # the R = 3 large-on-top continuation's window 37-46 (session 14): held by its velocity alone
+    win = {"com_drift": -0.10, "com_noise": 0.56, "u_drift": 0.0148, "u_noise": 0.0021}
+    assert list(steadiness.held_by(win, 10)) == ["velocity"]
+    assert "= 2.2 % > 2 %" in steadiness.held_by(win, 10)["velocity"]
+    assert steadiness.held_by({"com_drift": 2.0, "com_noise": 0.3}, 10).keys() == {"centre of mass"}  # no velocity
+    with pytest.raises(ValueError, match="n must be"):
+        steadiness.held_by(win, 3)

@@ -170,12 +170,17 @@ def _projection(d: Path | None) -> str:
 
 def _window_text(r: dict) -> str:
     """A resampling run's last judgement of its latest samples (a :func:`bidiseg.dem.run.status` row), in words."""
+    from .steadiness import held_by
+
     win = r["sample_window"]
+    last = win.get("last", win["first"] + r["n_samples"] - 1)  # records before "last" was kept: one window long
     verdict = "level" if win["steady"] else ("at the bound" if win["bound"] else "sampling on")
+    if not win["steady"]:
+        verdict += "".join(f"; {part}: {why}" for part, why in held_by(win, last - win["first"] + 1).items())
     if r.get("stage") == "sample" and r.get("min_samples", 0) > r["samples"]:  # a pair sampled on: not judged yet
         verdict += f" (judged last; sampling on to {r['min_samples']} samples)"
-    last = win.get("last", win["first"] + r["n_samples"] - 1)  # records before "last" was kept: one window long
-    return (f"samples {win['first']}-{last}: mean u drifts {100 * win['u_drift']:+.1f} %, large COM "
+    u = f"{100 * win['u_drift']:+.1f}" + ("" if "u_noise" not in win else f" +- {100 * win['u_noise']:.1f}")
+    return (f"samples {win['first']}-{last}: mean u drifts {u} %, large COM "
             f"{win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s: {verdict}")
 
 

@@ -25,7 +25,7 @@ from functools import cache
 import numpy as np
 
 __all__ = ["Agreement", "RateTest", "time_average", "agreement", "com_drift", "rate_test", "certificate",
-           "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test",
+           "series_gate", "certificate_rows", "K_SIGMA", "U_DRIFT_TOL", "velocity_drift", "drift_test", "held_by",
            "first_level_window", "Approach", "stopping_trials", "shift_resolution", "continuation", "MAX_CONTINUATIONS",
            "pair_trials", "continuation_rows", "PairRelaxation", "pair_relaxation",
            "relaxation_rows", "approach_fit",
@@ -211,6 +211,37 @@ def velocity_drift(t: np.ndarray, u: np.ndarray, tol: float = U_DRIFT_TOL) -> tu
     du, se, crit = com_drift(t, u)
     scale = abs(float(np.mean(u))) or 1.0
     return du / scale, se / scale, bool(abs(du) + crit * se <= tol * scale)
+
+
+def held_by(window: dict, n: int) -> dict[str, str]:
+    """Which parts of :func:`drift_test` a recorded window failed, each with its numbers in words (empty when it
+    passed): what keeps a resampling run sampling.
+
+    Parameters
+    ----------
+    window : dict
+        ``com_drift``, ``com_noise``, ``u_drift``, ``u_noise`` as :func:`drift_test` returns them (a run's
+        ``state.json["sample_window"]``).
+    n : int
+        Samples in the window (>= 4).
+
+    Returns
+    -------
+    dict
+        ``"centre of mass"`` and/or ``"velocity"`` -> why.
+    """
+    if n < 4:
+        raise ValueError(f"n must be >= 4 samples, got {n}")
+    crit = _t99(n - 2)
+    out = {}
+    com, noise = float(window["com_drift"]), float(window["com_noise"])
+    if not abs(com) <= crit * noise:
+        out["centre of mass"] = f"|{com:+.2f}| d^s outside its 99 % interval +-{crit * noise:.2f}"
+    du, se = float(window.get("u_drift", np.nan)), float(window.get("u_noise", np.nan))
+    if np.isfinite(du) and not abs(du) + crit * se <= U_DRIFT_TOL:
+        out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.1f} + {crit:.2f} x {100 * se:.2f} = "
+                           f"{100 * (abs(du) + crit * se):.1f} % > {100 * U_DRIFT_TOL:g} %")
+    return out
 
 
 def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None) -> dict:
