@@ -168,7 +168,7 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     from bidiseg.cli import _window_text
 
     assert _window_text(row) == ("samples 2-11: mean u drifts +3.0 +- 0.2 %, large COM +0.10 +- 0.30 d^s: sampling "
-                                 "on; velocity: |drift| + 99 % error = 3.0 + 3.36 x 0.20 = 3.7 % > 2 %")
+                                 "on; velocity: |drift| + 99 % error = 3.00 + 3.36 x 0.20 = 3.67 % > 2 %")
     com = {**row, "sample_window": {**win, "com_drift": 1.5, "u_drift": 0.01}}  # what holds it, named
     assert _window_text(com).endswith("sampling on; centre of mass: |+1.50| d^s outside its 99 % interval +-1.01")
     row["sample_window"] = {**win, "last": 10}  # sample 11 taken, not yet judged

@@ -495,7 +495,9 @@ def test_held_by_names_exactly_the_parts_drift_test_failed():
     # the R = 3 large-on-top continuation's window 37-46 (session 14): held by its velocity alone
     win = {"com_drift": -0.10, "com_noise": 0.56, "u_drift": 0.0148, "u_noise": 0.0021}
     assert list(steadiness.held_by(win, 10)) == ["velocity"]
-    assert "= 2.2 % > 2 %" in steadiness.held_by(win, 10)["velocity"]
+    assert steadiness.held_by(win, 10)["velocity"].endswith("= 1.48 + 3.36 x 0.21 = 2.18 % > 2 %")
+    # a sum just over the tolerance is not printed as equal to it
+    assert steadiness.held_by({**win, "u_drift": 0.01315, "u_noise": 0.0021}, 10)["velocity"].endswith("2.02 % > 2 %")
     assert steadiness.held_by({"com_drift": 2.0, "com_noise": 0.3}, 10).keys() == {"centre of mass"}  # no velocity
     with pytest.raises(ValueError, match="n must be"):
         steadiness.held_by(win, 3)

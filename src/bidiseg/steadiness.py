@@ -239,8 +239,8 @@ def held_by(window: dict, n: int) -> dict[str, str]:
         out["centre of mass"] = f"|{com:+.2f}| d^s outside its 99 % interval +-{crit * noise:.2f}"
     du, se = float(window.get("u_drift", np.nan)), float(window.get("u_noise", np.nan))
     if np.isfinite(du) and not abs(du) + crit * se <= U_DRIFT_TOL:
-        out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.1f} + {crit:.2f} x {100 * se:.2f} = "
-                           f"{100 * (abs(du) + crit * se):.1f} % > {100 * U_DRIFT_TOL:g} %")
+        out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.2f} + {crit:.2f} x {100 * se:.2f} = "
+                           f"{100 * (abs(du) + crit * se):.2f} % > {100 * U_DRIFT_TOL:g} %")
     return out
 
 
