@@ -170,7 +170,7 @@ def test_status_of_a_resampling_run_gives_its_window_and_an_open_end():
     assert _window_text(row) == ("samples 2-11: mean u drifts +3.0 +- 0.2 %, large COM +0.10 +- 0.30 d^s: sampling "
                                  "on; velocity: |drift| + 99 % error = 3.00 + 3.36 x 0.20 = 3.67 % > 2 %")
     com = {**row, "sample_window": {**win, "com_drift": 1.5, "u_drift": 0.01}}  # what holds it, named
-    assert _window_text(com).endswith("sampling on; centre of mass: |+1.50| d^s outside its 99 % interval +-1.01")
+    assert _window_text(com).endswith("sampling on; centre of mass: drift +1.50 d^s outside its 99 % interval +-1.01")
     row["sample_window"] = {**win, "last": 10}  # sample 11 taken, not yet judged
     assert _window_text(row).startswith("samples 2-10:")
     cont = run_status("r", _more(sc, 26), {**st, "sample_window": {**win, "steady": True}})
@@ -349,6 +349,9 @@ def test_status_projects_where_a_sampling_run_will_stop(tmp_path, capsys):
     fast = _worker(tmp_path / "more", more, lambda k: 100.0 - 12.0 * np.exp(-k / 3.0) + 0.02 * np.sin(3 * k), 18)
     (fast.dir / "scene.json").write_text(json.dumps(more.spec()))
     (fast.dir / "state.json").write_text(json.dumps({**st, "samples": 18}))
+    assert projected_end(fast.dir)["t_stop"][0] == 1000 + 100 * 23
+    for i in range(5):  # restored from a checkpoint without its first 5 dumps: still no window before the 24th
+        (fast.dir / "dumps" / f"sample_{i:03d}.txt").unlink()
     assert projected_end(fast.dir)["t_stop"][0] == 1000 + 100 * 23
     # still rising on a straight line (the deep R = 3 large-on-top start at its 26th sample): no relaxation to
     # project from, and the status line says why instead of saying nothing

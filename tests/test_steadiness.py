@@ -492,12 +492,14 @@ def test_held_by_names_exactly_the_parts_drift_test_failed():
         assert ("velocity" in held) == (not steadiness.velocity_drift(t, u)[2])
         seen.add(tuple(sorted(held)))
     assert seen == {(), ("centre of mass",), ("velocity",), ("centre of mass", "velocity")}  # every case drawn
-    # the R = 3 large-on-top continuation's window 37-46 (session 14): held by its velocity alone
+    # the R = 3 large-on-top continuation's window 37-46 (session 14), its numbers rounded: held by its velocity
+    # alone (from the unrounded record, bidiseg status printed 2.17 %)
     win = {"com_drift": -0.10, "com_noise": 0.56, "u_drift": 0.0148, "u_noise": 0.0021}
     assert list(steadiness.held_by(win, 10)) == ["velocity"]
     assert steadiness.held_by(win, 10)["velocity"].endswith("= 1.48 + 3.36 x 0.21 = 2.18 % > 2 %")
     # a sum just over the tolerance is not printed as equal to it
     assert steadiness.held_by({**win, "u_drift": 0.01315, "u_noise": 0.0021}, 10)["velocity"].endswith("2.02 % > 2 %")
     assert steadiness.held_by({"com_drift": 2.0, "com_noise": 0.3}, 10).keys() == {"centre of mass"}  # no velocity
+    assert steadiness.held_by({**win, "u_noise": float("nan")}, 10) == {}  # a velocity recorded without its error
     with pytest.raises(ValueError, match="n must be"):
         steadiness.held_by(win, 3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -179,7 +180,8 @@ def _window_text(r: dict) -> str:
         verdict += "".join(f"; {part}: {why}" for part, why in held_by(win, last - win["first"] + 1).items())
     if r.get("stage") == "sample" and r.get("min_samples", 0) > r["samples"]:  # a pair sampled on: not judged yet
         verdict += f" (judged last; sampling on to {r['min_samples']} samples)"
-    u = f"{100 * win['u_drift']:+.1f}" + ("" if "u_noise" not in win else f" +- {100 * win['u_noise']:.1f}")
+    se = win.get("u_noise", float("nan"))
+    u = f"{100 * win['u_drift']:+.1f}" + (f" +- {100 * se:.1f}" if math.isfinite(se) else "")
     return (f"samples {win['first']}-{last}: mean u drifts {u} %, large COM "
             f"{win['com_drift']:+.2f} +- {win['com_noise']:.2f} d^s: {verdict}")
 

@@ -228,7 +228,12 @@ def held_by(window: dict, n: int) -> dict[str, str]:
     Returns
     -------
     dict
-        ``"centre of mass"`` and/or ``"velocity"`` -> why.
+        ``"centre of mass"`` and/or ``"velocity"`` -> why (the velocity only where its drift and error are recorded).
+
+    Raises
+    ------
+    ValueError
+        If ``n`` < 4.
     """
     if n < 4:
         raise ValueError(f"n must be >= 4 samples, got {n}")
@@ -236,9 +241,9 @@ def held_by(window: dict, n: int) -> dict[str, str]:
     out = {}
     com, noise = float(window["com_drift"]), float(window["com_noise"])
     if not abs(com) <= crit * noise:
-        out["centre of mass"] = f"|{com:+.2f}| d^s outside its 99 % interval +-{crit * noise:.2f}"
+        out["centre of mass"] = f"drift {com:+.2f} d^s outside its 99 % interval +-{crit * noise:.2f}"
     du, se = float(window.get("u_drift", np.nan)), float(window.get("u_noise", np.nan))
-    if np.isfinite(du) and not abs(du) + crit * se <= U_DRIFT_TOL:
+    if np.isfinite(du) and np.isfinite(se) and not abs(du) + crit * se <= U_DRIFT_TOL:
         out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.2f} + {crit:.2f} x {100 * se:.2f} = "
                            f"{100 * (abs(du) + crit * se):.2f} % > {100 * U_DRIFT_TOL:g} %")
     return out
