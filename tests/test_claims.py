@@ -69,18 +69,18 @@ def both_series(tier, root, R3_from, R6_from, kind="cubic", angles=(25,), unifor
                       phibars=paper.PHIBARS if th == 25 else TABLE2_PHIBARS[(R, th)])
 
 
-def layered_series(tier, root, R, lo, hi, spacing, layered=True):
+def layered_series(tier, root, R, lo, hi, spacing, layered=True, phibars=paper.PHIBARS):
     """A steady profiles series and its fine (c = 0.2 d^s) cgscan: §3.1 layers every ``spacing`` from z = 20 whose
     broad phi^s runs from ``lo`` to ``hi``; ``layered=False`` keeps the fine profile smooth (no layer)."""
     zk = 20 + spacing * np.arange(int(60 // spacing))
     broad = np.interp(Z, zk, np.linspace(lo, hi, len(zk)))
     fine = 1 - 0.95 * np.exp(-((Z[:, None] - zk[None, :]) ** 2) / 2).sum(axis=1) if layered else broad
-    n = len(paper.PHIBARS)
-    save_series(tier, root, np.tile(broad, (n, 1)), R=R)
+    n = len(phibars)
+    save_series(tier, root, np.tile(broad, (n, 1)), R=R, phibars=phibars)
     cs = np.array([0.2, 0.8 * R])
     ds = xr.Dataset({"phi_s": (("phibar", "c"), np.full((n, 2), 0.5)), "z_probe": ("phibar", np.full(n, 50.0)),
                      "phi_s_fine": (("phibar", "z"), np.tile(np.where(Z >= 1.5 * R, fine, np.nan), (n, 1)))},
-                    coords={"phibar": np.array(paper.PHIBARS), "c": cs, "z": Z},
+                    coords={"phibar": np.array(phibars), "c": cs, "z": Z},
                     attrs={"R": float(R), "theta": 25.0, "c_fine": 0.2, "tier": tier} | PROVENANCE)
     data.save(ds, "cgscan", f"{tier}/cgscan_R{R}_theta25.nc", {"R": R, "theta": 25, "tier": tier}, root)
 
@@ -288,6 +288,26 @@ def test_the_table1_models_plus_noise_are_reproduced(archive):
     expect(archive, "quintic", "reproduced", QUINTIC_MODEL_IDS + QUINTIC_PARAMS + [
         "fig14.R3.quintic_improves", "fig15.R6.quintic_improves", "fig15f.R6.large_surface_at_0.6",
         "fig15.R6.quintic_surfaces"])
+
+
+def test_a_series_with_runs_not_regenerated_is_refuted_but_never_reproduced_by_the_runs_it_has(tmp_path):
+    """Table 2's R = 3 series regenerated at phibar 0.5 only (the deep tier today): the Table 1 model on that one run
+    is not a reproduction of figure 14 (inconclusive, naming the runs missing); the other size ratio's model there
+    refutes it; the quintic's improvement and the layering range, claims about the whole series, are neither shown
+    nor refuted by one run, unless a layer lies outside the paper's range."""
+    got = {}
+    for tier, R_model, kind in (("part", 3, "cubic"), ("partq", 3, "quintic"), ("partother", 6, "cubic")):
+        synthetic(R_model, tier, tmp_path, R=3, phibars=(0.5,), kind=kind)
+        got[tier] = {v.id: v for v in claims.evaluate(tier, root=tmp_path, only=[
+            "fig14.R3.cubic_model", "fig14.R3.quintic_improves"])}
+    assert got["part"]["fig14.R3.cubic_model"].status == "inconclusive"
+    assert "not regenerated: phibar [0.1, 0.2, 0.3, 0.4, 0.6, 0.7, 0.8, 0.9]" in got["part"]["fig14.R3.cubic_model"].reason
+    assert got["partother"]["fig14.R3.cubic_model"].status == "not_reproduced"
+    assert got["partq"]["fig14.R3.quintic_improves"].status == "inconclusive"
+    for tier, (lo, hi), want in (("layers_in", (0.45, 0.65), "inconclusive"), ("layers_out", (0.45, 0.95), "not_reproduced")):
+        layered_series(tier, tmp_path, 3, lo, hi, 4.0, phibars=(0.5,))
+        (v,) = claims.evaluate(tier, root=tmp_path, only=["fig19.layering_range_R3"])
+        assert v.status == want, (tier, v)
 
 
 def test_uniform_profiles_are_not_reproduced(archive):

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from bidiseg import claims, steadiness
 from bidiseg.dem import catalogue, products
 from bidiseg.dem.run import run_dir
 
@@ -78,6 +79,25 @@ def test_two_starts_of_one_mixed_state_are_certified_and_averaged(tmp_path):
     assert cert["max_abs_delta_phi_s"] > 0 and cert["noise"] > 0
     scenes = json.loads(ds.attrs["scene"])[f"{PHIBAR:g}"]
     assert set(scenes) == {"small_on_top", "large_on_top"} and scenes["large_on_top"].startswith("chute_R3_phi0.5_th25_largetop-")
+
+
+def test_the_noise_of_a_two_sided_series_is_that_of_the_mean_of_its_starts(tmp_path):
+    """The model claims' noise (figures 14, 15, 17): a two-sided series' profile is the mean of its starts, so its
+    standard error is sqrt(se_a^2 + se_b^2) / 2 per height (a start alone: its own), against the starts' samples."""
+    a = _fake_run(tmp_path / "a", "small_on_top", seed=1)
+    b = _fake_run(tmp_path / "a", "large_on_top", seed=2)
+    ds = products.series([a, b])
+    se = {}
+    for ic in ds.initial_condition.values:
+        s = ds.phi_s_samples.sel(phibar=PHIBAR, initial_condition=ic).values
+        se[ic] = steadiness.time_average(s[np.any(np.isfinite(s), axis=1)])[1]
+    both = np.sqrt(se["small_on_top"] ** 2 + se["large_on_top"] ** 2) / 2
+    want = np.sqrt(np.nanmean(np.where(np.isfinite(both), both, np.fmax(se["small_on_top"], se["large_on_top"])) ** 2))
+    assert claims._noise(ds) == pytest.approx(want, rel=1e-12)
+    assert claims._noise(ds) < min(np.sqrt(np.nanmean(v**2)) for v in se.values())  # two starts: less noise than one
+    alone = products.series([_fake_run(tmp_path / "b", "small_on_top", seed=1)])
+    assert "initial_condition" in alone.phi_s_samples.dims
+    assert claims._noise(alone) == pytest.approx(np.sqrt(np.nanmean(se["small_on_top"] ** 2)), rel=1e-12)
 
 
 def test_starts_that_disagree_are_not_certified(tmp_path):
@@ -343,6 +363,16 @@ def test_the_certificate_table_and_the_deep_section_of_a_page(tmp_path, monkeypa
     graph.archive_finished("deep", runs, root)
     table = report.deep_tier("fig14")
     assert list(table.start) == ["small_on_top", "large_on_top"] and not table.certified.any()
+    import matplotlib.pyplot as plt
+
+    report.deep_tier("fig14", models=("cubic", "quintic"))  # Table 1's models drawn on the series' own h
+    lines = plt.gcf().axes[0].get_lines()
+    drawn = [ln for ln in lines if ln.get_label().startswith("Table 1") or ln.get_color() == "k"]
+    assert len(drawn) == 2 and {ln.get_label() for ln in drawn} == {"Table 1 cubic", "Table 1 quintic"}
+    from bidiseg import fitting, model, paper
+
+    want = fitting.model_on(ds, model.flux_from_params("quintic", paper.TABLE1[(3, "quintic")]))[0]
+    np.testing.assert_allclose(drawn[1].get_xdata(), want, equal_nan=True)
 
 
 def test_status_reports_each_run_from_its_files(tmp_path, capsys):

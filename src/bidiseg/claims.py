@@ -386,6 +386,21 @@ def _gate_note(why: dict, label: str = "phibar") -> str:
     return "not gated in: " + "; ".join(f"{label} {k:g}: {r}" for k, r in sorted(why.items()))
 
 
+def _absent(ds, R: float, theta: float) -> list[float]:
+    """The phibar Table 2 lists for the series (R, theta) that ``ds`` does not hold (not regenerated yet)."""
+    want = [r.phibar for r in paper.TABLE2 if r.R == R and r.theta == theta and r.phibar is not None]
+    return [pb for pb in want if not np.any(np.isclose(ds.phibar.values, pb))]
+
+
+def _runs(steady: list) -> str:
+    return f"{len(steady)} steady run" + ("" if len(steady) == 1 else "s")
+
+
+def _coverage_note(absent: list, note: str = "") -> str:
+    """``note`` joined with the series' runs not regenerated (:func:`_absent`)."""
+    return "; ".join(x for x in (note, f"not regenerated: phibar {absent}" if absent else "") if x)
+
+
 def _tally(measured, expected, fails: list, absent: list, why: dict, label: str = "phibar") -> Outcome:
     """One verdict over several runs: not reproduced when a steady run violates the claim; reproduced when every
     run is present, steady and satisfies it; inconclusive otherwise (the reason names the absent, ungated runs)."""
@@ -504,12 +519,28 @@ def _fig02_r6_uniform(ctx):
 # --- model against DEM (figures 14, 15, 17) -------------------------------------------------------------------
 
 
+def _standard_error(samples: np.ndarray) -> np.ndarray:
+    """Standard error of one run's time-averaged phi^s per height, from its (sample, z) samples (NaN rows:
+    samples the run does not have); NaN everywhere for a run with fewer than two."""
+    s = samples[np.any(np.isfinite(samples), axis=1)]
+    return steadiness.time_average(s)[1] if len(s) >= 2 else np.full(samples.shape[-1], np.nan)
+
+
 def _noise(sub) -> float:
-    """The data's own noise: the RMS standard error of the time averages of a series' (steady) runs."""
+    """The data's own noise: the RMS standard error of the time averages of a series' (steady) runs.
+
+    A two-sided series (an ``initial_condition`` dimension, §2.1) holds the mean of its starts at each height, so
+    its standard error there is sqrt(sum of the starts' se^2) / (number of starts with a value)."""
     se = []
     for pb in sub.phibar.values:
-        s = sub.phi_s_samples.sel(phibar=pb).values
-        se.append(steadiness.time_average(s[np.any(np.isfinite(s), axis=1)])[1])
+        s = sub.phi_s_samples.sel(phibar=pb)
+        if "initial_condition" not in s.dims:
+            se.append(_standard_error(s.values))
+            continue
+        per = np.array([_standard_error(s.sel(initial_condition=ic).values) for ic in s.initial_condition.values])
+        n = np.sum(np.isfinite(per), axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            se.append(np.where(n > 0, np.sqrt(np.nansum(per**2, axis=0)) / n, np.nan))
     return float(np.sqrt(np.nanmean(np.array(se) ** 2)))
 
 
@@ -526,13 +557,15 @@ def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
     meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
     r_model, nulls = rms["rms_model"], [v for k, v in rms.items() if k != "rms_model"]
     beats = r_model + K_SIGMA * noise < min(nulls)
-    note = _gate_note(why)
+    # the paper's claim is about each of its runs: steady runs the model misses refute it whatever else is missing;
+    # reproduced needs every run of Table 2's series present and steady
+    note = _coverage_note(_absent(ds, R, theta), _gate_note(why))
     if not beats:
         return Outcome("not_reproduced", meas, "model beats both nulls by > 2 noise",
-                       "a null is as close as the model" + (f"; {note}" if note else ""))
-    if why:
+                       f"a null is as close as the model on the {_runs(steady)}" + (f"; {note}" if note else ""))
+    if note:
         return Outcome("inconclusive", meas, "model beats both nulls by > 2 noise",
-                       f"beats both nulls on the {len(steady)} steady runs; {note}")
+                       f"beats both nulls on the {_runs(steady)}; {note}")
     return Outcome("reproduced", meas, "model beats both nulls by > 2 noise", f"on all {len(steady)} runs")
 
 
@@ -606,8 +639,13 @@ def _quintic_improves(ctx, R: int) -> Outcome:
                        (_gate_note(why) or "no runs") + "; RMS shown over all runs, ungated")
     noise = _noise(sub)
     meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
-    note = _gate_note(why)
-    if rms["rms_quintic"] + K_SIGMA * noise >= rms["rms_cubic"]:
+    absent = _absent(ds, R, 25)
+    note = _coverage_note(absent, _gate_note(why))
+    closer = rms["rms_quintic"] + K_SIGMA * noise < rms["rms_cubic"]
+    if absent:  # a claim about the fit to the whole series: a part of it neither shows nor refutes it
+        return Outcome("inconclusive", meas, expected,
+                       f"the quintic is {'' if closer else 'no '}closer on the {_runs(steady)}; {note}")
+    if not closer:
         return Outcome("not_reproduced", meas, expected, "the quintic is no closer than the cubic"
                        + (f"; {note}" if note else ""))
     return Outcome("inconclusive" if why else "reproduced", meas, expected, note)
@@ -1077,7 +1115,7 @@ def _range_claim(ctx, R: int) -> Outcome:
     """§3.1: the local (broad, c = 0.8 d^l) phi^s at the layers of the steady runs spans the paper's range.  No
     layer in any steady run contradicts the claim (layering absent); no steady run leaves it open."""
     lo_p, hi_p = paper.LAYERING_RANGE[R]
-    res, steady, why = _steady_layers(ctx, R)
+    res, steady, why, prof = _steady_layers(ctx, R) + (ctx.profiles(R, 25),)
     use = steady or list(res)  # no steady run: every run, for information (ungated)
     vals = np.concatenate([L.phi_s for pb, L in res.items() if pb in use] or [np.array([])])
     meas = None if not len(vals) else {"min": round(float(vals.min()), 3), "max": round(float(vals.max()), 3)}
@@ -1089,6 +1127,11 @@ def _range_claim(ctx, R: int) -> Outcome:
         return Outcome("inconclusive" if why else "not_reproduced", meas, [lo_p, hi_p],
                        "no §3.1 layer in any steady run" + (f"; {_gate_note(why)}" if why else ""))
     ok = abs(vals.min() - lo_p) <= 0.05 and abs(vals.max() - hi_p) <= 0.05
+    absent = _absent(prof, R, 25)
+    if absent:  # a part of the series can narrow the range it spans, not widen it: only a layer outside refutes
+        outside = vals.min() < lo_p - 0.05 or vals.max() > hi_p + 0.05
+        return Outcome("not_reproduced" if outside else "inconclusive", meas, [lo_p, hi_p],
+                       _coverage_note(absent, _gate_note(why)))
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, [lo_p, hi_p],
                    _gate_note(why))
 

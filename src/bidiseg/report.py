@@ -283,7 +283,7 @@ def verdicts(fig: str, tier: str):
     return _md("\n".join(rows))
 
 
-def deep_tier(fig: str, tier: str = "deep"):
+def deep_tier(fig: str, tier: str = "deep", models: tuple[str, ...] = ()):
     """The page's profile series at the paper-depth tier beside the page's own (issue 13), or what is missing.
 
     For each of the page's ``profiles`` needs present at ``tier``: each phibar's profile from both starts (dashed:
@@ -297,6 +297,9 @@ def deep_tier(fig: str, tier: str = "deep"):
         The page (its needs, :data:`bidiseg.graph.FIGURES`).
     tier : str
         The tier shown (default ``deep``).
+    models : tuple of str
+        Table 1 fluxes (``"cubic"``, ``"quintic"``) whose steady model (5.15) is drawn on each profile, on the
+        series' own h (thin black: cubic solid, quintic dash-dot), as figures 14 and 15 draw them.
 
     Returns
     -------
@@ -306,7 +309,7 @@ def deep_tier(fig: str, tier: str = "deep"):
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from . import graph, steadiness
+    from . import fitting, graph, model, paper, steadiness
 
     found, absent = graph.available(fig, tier)
     found = [(n, ds) for n, ds in found if n.dataset == "profiles"]
@@ -320,11 +323,15 @@ def deep_tier(fig: str, tier: str = "deep"):
     rows = []
     for ax, (need, ds) in zip(axes[0], found):
         for pb in ds.phibar.values:
-            colour = cmap((pb - 0.1) / 0.8)
+            colour = tuple(0.65 * c for c in cmap((pb - 0.1) / 0.8)[:3])  # darkened: coolwarm's middle is pale
             ax.plot(ds.phi_s.sel(phibar=pb), ds.z, color=colour, label=f"{pb:g}")
             if "initial_condition" in ds.dims:
                 for ic, ls in zip(ds.initial_condition.values, ("--", ":")):
                     ax.plot(ds.phi_s_ic.sel(phibar=pb, initial_condition=ic), ds.z, ls, color=colour, lw=0.8)
+        for kind, ls in zip(models, ("-", "-.")):
+            curves = fitting.model_on(ds, model.flux_from_params(kind, paper.TABLE1[(int(need.sel["R"]), kind)]))
+            for k, curve in enumerate(curves):
+                ax.plot(curve, ds.z, ls, color="k", lw=0.6, label=f"Table 1 {kind}" if k == 0 else None)
         if "initial_condition" in ds.dims:
             rows += [{"R": need.sel["R"], **r} for r in steadiness.certificate_rows(ds)]
         ax.set(xlabel=r"$\phi^s$", xlim=(0, 1), ylabel=r"$z / d^s$")
