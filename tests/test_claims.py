@@ -291,23 +291,32 @@ def test_the_table1_models_plus_noise_are_reproduced(archive):
 
 
 def test_a_series_with_runs_not_regenerated_is_refuted_but_never_reproduced_by_the_runs_it_has(tmp_path):
-    """Table 2's R = 3 series regenerated at phibar 0.5 only (the deep tier today): the Table 1 model on that one run
-    is not a reproduction of figure 14 (inconclusive, naming the runs missing); the other size ratio's model there
-    refutes it; the quintic's improvement and the layering range, claims about the whole series, are neither shown
-    nor refuted by one run, unless a layer lies outside the paper's range."""
-    got = {}
-    for tier, R_model, kind in (("part", 3, "cubic"), ("partq", 3, "quintic"), ("partother", 6, "cubic")):
-        synthetic(R_model, tier, tmp_path, R=3, phibars=(0.5,), kind=kind)
-        got[tier] = {v.id: v for v in claims.evaluate(tier, root=tmp_path, only=[
-            "fig14.R3.cubic_model", "fig14.R3.quintic_improves"])}
-    assert got["part"]["fig14.R3.cubic_model"].status == "inconclusive"
-    assert "not regenerated: phibar [0.1, 0.2, 0.3, 0.4, 0.6, 0.7, 0.8, 0.9]" in got["part"]["fig14.R3.cubic_model"].reason
-    assert got["partother"]["fig14.R3.cubic_model"].status == "not_reproduced"
-    assert got["partq"]["fig14.R3.quintic_improves"].status == "inconclusive"
+    """Table 2's series regenerated in part (the deep tier today: R = 3 at phibar 0.5 only).  The Table 1 model on
+    the runs present is not a reproduction of figure 14 (inconclusive, naming the runs missing); the other size
+    ratio's model there refutes it, run by run.  Claims about the whole series -- the quintic's improvement, Table 1's
+    fit, the layer spacing, the flux's root, the layering range -- are neither shown nor refuted by a part, except a
+    layer outside the paper's range.  (The old rule said "reproduced" for the model, the fit, the spacing and the
+    root, and "not reproduced" for the quintic and the narrower range.)"""
+    def verdicts(tier, ids):
+        return {v.id: v for v in claims.evaluate(tier, root=tmp_path, only=ids)}
+
+    synthetic(3, "part", tmp_path, R=3, phibars=(0.3, 0.5, 0.7))
+    synthetic(6, "part", tmp_path, R=6, phibars=(0.2, 0.3, 0.4, 0.7, 0.8, 0.9))
+    synthetic(6, "partother", tmp_path, R=3, phibars=(0.5,))
+    got = verdicts("part", ["fig14.R3.cubic_model", "fig14.R3.quintic_improves", "table1.R3.cubic.A",
+                            "table1.R3.cubic.phi_n", "table1.R3.phi_n_above_one", "fig16.R6.root_near_0.6"])
+    assert {k: v.status for k, v in got.items()} == dict.fromkeys(got, "inconclusive"), got
+    assert "not regenerated: phibar [0.1, 0.2, 0.4, 0.6, 0.8, 0.9]" in got["fig14.R3.cubic_model"].reason
+    assert got["table1.R3.cubic.A"].measured["distance_in_stderr"] < 2  # fitted, shown, not judged
+    other = verdicts("partother", ["fig14.R3.cubic_model"])["fig14.R3.cubic_model"]
+    assert other.status == "not_reproduced" and other.measured["null_closer_at"] == [0.5], other
     for tier, (lo, hi), want in (("layers_in", (0.45, 0.65), "inconclusive"), ("layers_out", (0.45, 0.95), "not_reproduced")):
         layered_series(tier, tmp_path, 3, lo, hi, 4.0, phibars=(0.5,))
         (v,) = claims.evaluate(tier, root=tmp_path, only=["fig19.layering_range_R3"])
         assert v.status == want, (tier, v)
+    layered_series("spacing", tmp_path, 6, 0.4, 0.7, 7.0, phibars=(0.4, 0.5))
+    (v,) = claims.evaluate("spacing", root=tmp_path, only=["fig12.layer_spacing"])
+    assert v.status == "inconclusive" and v.measured["median_spacing"] == pytest.approx(7.0, abs=0.5), v
 
 
 def test_uniform_profiles_are_not_reproduced(archive):

@@ -56,3 +56,17 @@ def test_snapshot_column_of_a_stratified_packing():
 
     assert phase.surface_phase(phase.snapshot_column(stack(True))) == "large"
     assert phase.surface_phase(phase.snapshot_column(stack(False))) == "small"
+
+
+def test_the_large_surface_layer_of_analytic_columns():
+    """A column mixed (phi^s 0.6) up to z = 88 and pure large above: 12 d^s to h = 100, read on any grid to its
+    spacing; a small-particle surface has none; a column pure large throughout is the whole depth above its base."""
+    for dz in (0.5, 0.1):
+        z = np.arange(4.5, 100.0 + dz / 2, dz)
+        col = np.where(z <= 88.0, 0.6, 0.0)
+        assert phase.large_surface_layer(z, col, 100.0) == pytest.approx(12.0, abs=dz)
+        assert phase.large_surface_layer(z, np.where(z <= 88.0, 0.4, 1.0), 100.0) == pytest.approx(0.0, abs=dz)
+        assert phase.large_surface_layer(z, np.zeros_like(z), 100.0) == pytest.approx(95.5)
+        assert np.isnan(phase.large_surface_layer(z, np.full_like(z, np.nan), 100.0))
+    with pytest.raises(ValueError, match="h must be finite"):
+        phase.large_surface_layer(z, col, float("nan"))

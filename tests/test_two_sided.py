@@ -83,21 +83,30 @@ def test_two_starts_of_one_mixed_state_are_certified_and_averaged(tmp_path):
 
 def test_the_noise_of_a_two_sided_series_is_that_of_the_mean_of_its_starts(tmp_path):
     """The model claims' noise (figures 14, 15, 17): a two-sided series' profile is the mean of its starts, so its
-    standard error is sqrt(se_a^2 + se_b^2) / 2 per height (a start alone: its own), against the starts' samples."""
-    a = _fake_run(tmp_path / "a", "small_on_top", seed=1)
-    b = _fake_run(tmp_path / "a", "large_on_top", seed=2)
-    ds = products.series([a, b])
-    se = {}
-    for ic in ds.initial_condition.values:
-        s = ds.phi_s_samples.sel(phibar=PHIBAR, initial_condition=ic).values
-        se[ic] = steadiness.time_average(s[np.any(np.isfinite(s), axis=1)])[1]
-    both = np.sqrt(se["small_on_top"] ** 2 + se["large_on_top"] ** 2) / 2
-    want = np.sqrt(np.nanmean(np.where(np.isfinite(both), both, np.fmax(se["small_on_top"], se["large_on_top"])) ** 2))
-    assert claims._noise(ds) == pytest.approx(want, rel=1e-12)
-    assert claims._noise(ds) < min(np.sqrt(np.nanmean(v**2)) for v in se.values())  # two starts: less noise than one
-    alone = products.series([_fake_run(tmp_path / "b", "small_on_top", seed=1)])
-    assert "initial_condition" in alone.phi_s_samples.dims
-    assert claims._noise(alone) == pytest.approx(np.sqrt(np.nanmean(se["small_on_top"] ** 2)), rel=1e-12)
+    standard error is that of a mean of 2 x 10 samples: sigma / sqrt(20) for Gaussian samples of known sigma (within
+    10 %: the RMS over 400 heights of standard errors from 9 degrees of freedom each scatters by ~3 %).  A start
+    alone: its own, sigma / sqrt(10); no standard error anywhere: NaN (the claims then say inconclusive)."""
+    import xarray as xr
+
+    rng = np.random.default_rng(3)
+    sigma, nz = 0.01, 400
+    samples = 0.5 + sigma * rng.standard_normal((1, 2, N_SAMPLES, nz))
+    ds = xr.Dataset({"phi_s_samples": (("phibar", "initial_condition", "sample", "z"), samples),
+                     "phi_s_ic": (("phibar", "initial_condition", "z"), samples.mean(axis=2))},
+                    coords={"phibar": [PHIBAR], "initial_condition": list(products.INITIAL_CONDITIONS)})
+    assert claims._noise(ds) == pytest.approx(sigma / np.sqrt(2 * N_SAMPLES), rel=0.1)
+    one = ds.copy(deep=True)
+    one["phi_s_samples"][:, 1] = np.nan
+    one["phi_s_ic"][:, 1] = np.nan
+    assert claims._noise(one) == pytest.approx(sigma / np.sqrt(N_SAMPLES), rel=0.1)
+    single = ds.copy(deep=True)
+    single["phi_s_samples"][:, :, 1:] = np.nan  # one sample per start: no standard error
+    assert np.isnan(claims._noise(single))
+    # and on a series made from runs: a start alone is its own time average's standard error
+    alone = products.series([_fake_run(tmp_path, "small_on_top", seed=1)])
+    s = alone.phi_s_samples.sel(phibar=PHIBAR, initial_condition="small_on_top").values
+    se = steadiness.time_average(s[np.any(np.isfinite(s), axis=1)])[1]
+    assert claims._noise(alone) == pytest.approx(np.sqrt(np.nanmean(se**2)), rel=1e-12)
 
 
 def test_starts_that_disagree_are_not_certified(tmp_path):

@@ -527,10 +527,12 @@ def _standard_error(samples: np.ndarray) -> np.ndarray:
 
 
 def _noise(sub) -> float:
-    """The data's own noise: the RMS standard error of the time averages of a series' (steady) runs.
+    """The data's own noise: the RMS standard error of the time averages of a series' (steady) runs; NaN when no
+    height has one.
 
-    A two-sided series (an ``initial_condition`` dimension, §2.1) holds the mean of its starts at each height, so
-    its standard error there is sqrt(sum of the starts' se^2) / (number of starts with a value)."""
+    A two-sided series (an ``initial_condition`` dimension, §2.1) holds the mean of the starts with a value at each
+    height (``phi_s_ic`` finite), so its standard error there is sqrt(sum of their se^2) / their number; NaN where
+    one of them has no standard error (a single sample there)."""
     se = []
     for pb in sub.phibar.values:
         s = sub.phi_s_samples.sel(phibar=pb)
@@ -538,10 +540,12 @@ def _noise(sub) -> float:
             se.append(_standard_error(s.values))
             continue
         per = np.array([_standard_error(s.sel(initial_condition=ic).values) for ic in s.initial_condition.values])
-        n = np.sum(np.isfinite(per), axis=0)
+        n = np.sum(np.isfinite(sub.phi_s_ic.sel(phibar=pb).transpose("initial_condition", "z").values), axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            se.append(np.where(n > 0, np.sqrt(np.nansum(per**2, axis=0)) / n, np.nan))
-    return float(np.sqrt(np.nanmean(np.array(se) ** 2)))
+            se.append(np.where((n > 0) & (np.sum(np.isfinite(per), axis=0) == n),
+                               np.sqrt(np.nansum(per**2, axis=0)) / np.maximum(n, 1), np.nan))
+    se = np.array(se)
+    return float(np.sqrt(np.nanmean(se**2))) if np.isfinite(se).any() else float("nan")
 
 
 def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
@@ -555,18 +559,31 @@ def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
     rms = _rms_against(sub, R, kind)
     noise = _noise(sub)
     meas = rms | {"noise": round(noise, 4), "n_runs": len(steady)}
+    expected = "model beats both nulls by > 2 noise"
+    absent = _absent(ds, R, theta)
+    note = _coverage_note(absent, _gate_note(why))
+    if not np.isfinite(noise):
+        return Outcome("inconclusive", meas, expected, "no noise estimate" + (f"; {note}" if note else ""))
+    if absent:  # part of the series: only a run the model misses (a null closer by > 2 noise on it) refutes
+        worse = [pb for pb in steady if _null_beats_model(sub.sel(phibar=[pb]), R, kind)]
+        if worse:
+            return Outcome("not_reproduced", meas | {"null_closer_at": worse}, expected,
+                           f"a null is closer than the model by > {K_SIGMA:g} noise at phibar {worse}; {note}")
+        return Outcome("inconclusive", meas, expected, f"no steady run refutes it; {note}")
     r_model, nulls = rms["rms_model"], [v for k, v in rms.items() if k != "rms_model"]
-    beats = r_model + K_SIGMA * noise < min(nulls)
-    # the paper's claim is about each of its runs: steady runs the model misses refute it whatever else is missing;
-    # reproduced needs every run of Table 2's series present and steady
-    note = _coverage_note(_absent(ds, R, theta), _gate_note(why))
-    if not beats:
-        return Outcome("not_reproduced", meas, "model beats both nulls by > 2 noise",
+    if not r_model + K_SIGMA * noise < min(nulls):
+        return Outcome("not_reproduced", meas, expected,
                        f"a null is as close as the model on the {_runs(steady)}" + (f"; {note}" if note else ""))
     if note:
-        return Outcome("inconclusive", meas, "model beats both nulls by > 2 noise",
-                       f"beats both nulls on the {_runs(steady)}; {note}")
-    return Outcome("reproduced", meas, "model beats both nulls by > 2 noise", f"on all {len(steady)} runs")
+        return Outcome("inconclusive", meas, expected, f"beats both nulls on the {_runs(steady)}; {note}")
+    return Outcome("reproduced", meas, expected, f"on all {len(steady)} runs")
+
+
+def _null_beats_model(one, R: int, kind: str) -> bool:
+    """On one steady run: is a null (uniform, or the other size ratio's Table 1 model) closer to it than the Table 1
+    model by more than K_SIGMA times the run's noise?"""
+    rms = _rms_against(one, R, kind)
+    return min(v for k, v in rms.items() if k != "rms_model") + K_SIGMA * _noise(one) < rms["rms_model"]
 
 
 def _rms_against(sub, R: int, kind: str) -> dict:
@@ -642,6 +659,8 @@ def _quintic_improves(ctx, R: int) -> Outcome:
     absent = _absent(ds, R, 25)
     note = _coverage_note(absent, _gate_note(why))
     closer = rms["rms_quintic"] + K_SIGMA * noise < rms["rms_cubic"]
+    if not np.isfinite(noise):
+        return Outcome("inconclusive", meas, expected, "no noise estimate" + (f"; {note}" if note else ""))
     if absent:  # a claim about the fit to the whole series: a part of it neither shows nor refutes it
         return Outcome("inconclusive", meas, expected,
                        f"the quintic is {'' if closer else 'no '}closer on the {_runs(steady)}; {note}")
@@ -726,7 +745,7 @@ def _fit(ctx, R: int, kind: str):
                 res = fitting.fit_profiles(ds.sel(phibar=steady), flux=kind, x0=paper.TABLE1.get((R, kind)))
             except (RuntimeError, ValueError) as err:  # not identifiable, or the search left the solvable fluxes
                 res = RuntimeError(str(err))
-        ctx._cache[key] = (res, steady, why)
+        ctx._cache[key] = (res, steady, why, _absent(ds, R, paper.FIT_THETA))
     return ctx._cache[key]
 
 
@@ -773,9 +792,9 @@ def _undetermined(res) -> str:
 
 
 def _parameter_claim(ctx, R: int, kind: str, name: str) -> Outcome:
-    res, steady, why = _fit(ctx, R, kind)
+    res, steady, why, absent = _fit(ctx, R, kind)
     paper_value = paper.TABLE1[(R, kind)][name]
-    note = f"; {_gate_note(why)}" if why else ""
+    note = f"; {_coverage_note(absent, _gate_note(why))}" if why or absent else ""
     if res is None:
         return Outcome("inconclusive", None, paper_value, f"{len(steady)} steady profiles: too few to fit{note}")
     if isinstance(res, RuntimeError):
@@ -794,6 +813,9 @@ def _parameter_claim(ctx, R: int, kind: str, name: str) -> Outcome:
     if not steady:
         return Outcome("inconclusive", meas, paper_value, f"the stored fit, ungated ({dist:.1f} standard errors "
                        f"from the paper's value){note}")
+    if absent:  # Table 1 is a fit to the whole series: one to part of it is another estimate
+        return Outcome("inconclusive", meas, paper_value, f"a fit to part of the series ({dist:.1f} standard "
+                       f"errors from the paper's value){note}")
     if abs(v - paper_value) <= tol:
         return Outcome("inconclusive" if why else "reproduced", meas, paper_value,
                        "inside the 95 % interval (widened by the paper's rounding)" + note)
@@ -820,7 +842,7 @@ _register_parameter_claims()
        "phi_n of the cubic (5.13) fit to the steady R = 3 profiles", "phi_n - 1.96 stderr > 1 (5.3)",
        "phi_n < 1: a bidirectional flux, reversal predicted at R = 3 (5.4)", (P3,))
 def _phi_n_above_one(ctx):
-    res, steady, why = _fit(ctx, 3, "cubic")
+    res, steady, why, absent = _fit(ctx, 3, "cubic")
     if res is None or isinstance(res, RuntimeError):
         return Outcome("inconclusive", None, "> 1", f"no fit from {len(steady)} steady profiles; {_gate_note(why)}")
     v, se = res.params["phi_n"], res.stderr["phi_n"]
@@ -830,6 +852,9 @@ def _phi_n_above_one(ctx):
         return Outcome("inconclusive", meas, "> 1", f"fit undetermined: {undetermined}")
     if not steady:
         return Outcome("inconclusive", meas, "> 1", _gate_note(why) + "; the stored fit, ungated")
+    if absent:
+        return Outcome("inconclusive", meas, "> 1", "a fit to part of the series; "
+                       + _coverage_note(absent, _gate_note(why)))
     if v + 1.96 * se < 1:
         return Outcome("not_reproduced", meas, "> 1", "the fitted flux changes sign inside (0, 1)")
     if v - 1.96 * se > 1 and not why:
@@ -1108,26 +1133,27 @@ def _steady_layers(ctx, R: int):
     for pb in prof.phibar.values:
         if np.any(np.isclose(scan.phibar.values, pb)):
             out[round(float(pb), 6)] = layers.of_steady_run(scan, prof, float(pb))
-    return out, steady, why
+    # the series' runs Table 2 lists that lack a profile or a cgscan here
+    absent = [pb for pb in paper.PHIBARS if not any(np.isclose(pb, k) for k in out)]
+    return out, steady, why, absent
 
 
 def _range_claim(ctx, R: int) -> Outcome:
     """§3.1: the local (broad, c = 0.8 d^l) phi^s at the layers of the steady runs spans the paper's range.  No
     layer in any steady run contradicts the claim (layering absent); no steady run leaves it open."""
     lo_p, hi_p = paper.LAYERING_RANGE[R]
-    res, steady, why, prof = _steady_layers(ctx, R) + (ctx.profiles(R, 25),)
+    res, steady, why, absent = _steady_layers(ctx, R)
     use = steady or list(res)  # no steady run: every run, for information (ungated)
     vals = np.concatenate([L.phi_s for pb, L in res.items() if pb in use] or [np.array([])])
     meas = None if not len(vals) else {"min": round(float(vals.min()), 3), "max": round(float(vals.max()), 3)}
     if meas and not steady:
         meas["ungated"] = True
     if not steady:
-        return Outcome("inconclusive", meas, [lo_p, hi_p], _gate_note(why) or "no runs")
+        return Outcome("inconclusive", meas, [lo_p, hi_p], _coverage_note(absent, _gate_note(why)) or "no runs")
     if not len(vals):
         return Outcome("inconclusive" if why else "not_reproduced", meas, [lo_p, hi_p],
                        "no §3.1 layer in any steady run" + (f"; {_gate_note(why)}" if why else ""))
     ok = abs(vals.min() - lo_p) <= 0.05 and abs(vals.max() - hi_p) <= 0.05
-    absent = _absent(prof, R, 25)
     if absent:  # a part of the series can narrow the range it spans, not widen it: only a layer outside refutes
         outside = vals.min() < lo_p - 0.05 or vals.max() > hi_p + 0.05
         return Outcome("not_reproduced" if outside else "inconclusive", meas, [lo_p, hi_p],
@@ -1151,17 +1177,19 @@ claim("fig19.layering_range_R3", "fig19", "the layering appears over a narrower 
        "another spacing inside §3.1's window d^l <= dz <= 1.5 d^l; no layers at all",
        ("cgscan(R=6, theta=25)", P6))
 def _fig12_spacing(ctx):
-    res, steady, why = _steady_layers(ctx, 6)
+    res, steady, why, absent = _steady_layers(ctx, 6)
     use = steady or list(res)
     sp = np.concatenate([L.spacing[np.isfinite(L.spacing)] for pb, L in res.items() if pb in use] or [np.array([])])
     meas = {"median_spacing": round(float(np.median(sp)), 2), "n": len(sp)} if len(sp) else None
     if not steady:
-        return Outcome("inconclusive", meas and meas | {"ungated": True}, 7.0, _gate_note(why) or "no runs")
+        return Outcome("inconclusive", meas and meas | {"ungated": True}, 7.0,
+                       _coverage_note(absent, _gate_note(why)) or "no runs")
+    note = _coverage_note(absent, _gate_note(why))  # a median over part of the series neither shows nor refutes it
     if not len(sp):
-        return Outcome("inconclusive" if why else "not_reproduced", None, 7.0,
-                       "no layered steady run" + (f"; {_gate_note(why)}" if why else ""))
+        return Outcome("inconclusive" if note else "not_reproduced", None, 7.0,
+                       "no layered steady run" + (f"; {note}" if note else ""))
     ok = abs(meas["median_spacing"] - 7.0) <= 1.0
-    return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, 7.0, _gate_note(why))
+    return Outcome("inconclusive" if note else ("reproduced" if ok else "not_reproduced"), meas, 7.0, note)
 
 
 @claim("fig05.no_layers_before_120", "fig05", "no layering is apparent after a short time ... With continued flow, "
@@ -1342,13 +1370,15 @@ def flux_points(ds, phibar: float) -> np.ndarray:
     return np.column_stack([p[keep][sel], f[keep][sel]])
 
 
-def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
+def _extracted(ctx, R: int) -> tuple[np.ndarray, str, bool]:
     """(phi^s, f) points of the flux (6.1)-(6.2) extracted from the steady runs (:func:`flux_points`); every run,
-    ungated, when none is steady."""
+    ungated, when none is steady.  Also the note of the runs left out or not regenerated (empty: the whole series,
+    steady) and whether the points are ungated."""
     ds = ctx.profiles(R, 25)
     steady, why = steady_runs(ds)
     pts = [flux_points(ds, pb) for pb in steady or [float(p) for p in ds.phibar.values]]  # none steady: all, ungated
-    return (np.vstack(pts) if pts else np.zeros((0, 2))), why
+    note = _coverage_note(_absent(ds, R, 25), _gate_note(why))
+    return (np.vstack(pts) if pts else np.zeros((0, 2))), note, not steady
 
 
 @claim("fig16.R6.root_near_0.6", "fig16", "For R = 6, both functions exhibit a root near phi^s ~ 0.6, matching the "
@@ -1357,16 +1387,16 @@ def _extracted(ctx, R: int) -> tuple[np.ndarray, dict]:
        "mean f > 0 below (small grains down, as at R = 3) and < 0 above (small grains pushed up)",
        "one sign throughout (the R = 3 flux)", (P6,))
 def _fig16_root(ctx):
-    e, why = _extracted(ctx, 6)
+    e, note, ungated = _extracted(ctx, 6)
     below, above = e[(e[:, 0] > 0.05) & (e[:, 0] < 0.5)], e[(e[:, 0] > 0.7) & (e[:, 0] < 0.95)]
     if len(below) < 3 or len(above) < 3:
-        return Outcome("inconclusive", None, "f > 0 below, < 0 above", _gate_note(why) or "too few points")
+        return Outcome("inconclusive", None, "f > 0 below, < 0 above", note or "too few points")
     meas = {"mean_f_below": round(float(below[:, 1].mean()), 4), "mean_f_above": round(float(above[:, 1].mean()), 4)}
-    if why and len(why) == ctx.profiles(6, 25).sizes["phibar"]:
+    if ungated:
         meas["ungated"] = True
     ok = below[:, 1].mean() > 0 > above[:, 1].mean()
-    return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas,
-                   "f > 0 below, < 0 above", _gate_note(why))
+    return Outcome("inconclusive" if note else ("reproduced" if ok else "not_reproduced"), meas,
+                   "f > 0 below, < 0 above", note)
 
 
 @claim("fig16.R3.larger_magnitude", "fig16", "the magnitude of the flux is significantly larger for R = 3 than for "
@@ -1375,8 +1405,7 @@ def _fig16_root(ctx):
        "standard error of each mean over its (spaced) points",
        f"mean |f| at R = 3 - at R = 6 > {K_SIGMA:g} standard errors of the difference", "equal magnitudes", (P3, P6))
 def _fig16_magnitude(ctx):
-    e3, why3 = _extracted(ctx, 3)
-    e6, why6 = _extracted(ctx, 6)
+    (e3, note3, ungated3), (e6, note6, ungated6) = _extracted(ctx, 3), _extracted(ctx, 6)
     inner = [np.abs(e[(e[:, 0] > 0.1) & (e[:, 0] < 0.9), 1]) for e in (e3, e6)]
     expected = f"R = 3 > R = 6 by > {K_SIGMA:g} standard errors"
     if min(len(x) for x in inner) < 3:
@@ -1385,8 +1414,9 @@ def _fig16_magnitude(ctx):
     diff, se = m3 - m6, float(np.hypot(s3, s6))
     meas = {"mean_abs_f_R3": round(m3, 4), "mean_abs_f_R6": round(m6, 4), "difference": round(diff, 4),
             "stderr": round(se, 4)}
-    if why3 or why6:
-        return Outcome("inconclusive", meas | {"ungated": True}, expected, "runs not gated in at R = 3 or 6")
+    if note3 or note6:
+        return Outcome("inconclusive", meas | ({"ungated": True} if ungated3 or ungated6 else {}), expected,
+                       "; ".join(f"R = {R}: {n}" for R, n in ((3, note3), (6, note6)) if n))
     return Outcome("reproduced" if diff > K_SIGMA * se else "not_reproduced", meas, expected, "")
 
 

@@ -486,6 +486,8 @@ def model_on(ds: xr.Dataset, flux: Flux, D0: float = paper.D0) -> NDArray[np.flo
     z = ds["z"].values
     out = np.full(phi.shape, np.nan)
     for i, (pb, h) in enumerate(zip(ds["phibar"].values, ds["h"].values)):
+        if not np.isfinite(h):  # a run without a free surface (not run): no model either
+            continue
         ok = np.isfinite(phi[i]) & (z <= h)
         out[i, ok] = Solver(flux, D0).solve(float(pb), float(h)).phi(z[ok])
     return out

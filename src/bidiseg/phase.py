@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 
 from . import paper
 
-__all__ = ["column", "decreasing", "largest_rise", "snapshot_column", "surface_phase"]
+__all__ = ["column", "decreasing", "large_surface_layer", "largest_rise", "snapshot_column", "surface_phase"]
 
 
 def column(phi_s: ArrayLike) -> np.ndarray:
@@ -106,6 +106,37 @@ def surface_phase(phi_s: ArrayLike, margin: float = 0.1, pure: float = 0.02) -> 
     if top >= 1 - pure or top > base + margin:
         return "small"
     return "neither"
+
+
+def large_surface_layer(z: ArrayLike, phi_s: ArrayLike, h: float, below: float = 0.05) -> float:
+    """Thickness of the large-particle surface layer (§2.3: "the uppermost part of the flow is composed solely of
+    large particles"): h minus the highest height z <= h where phi^s >= ``below``; 0 when phi^s >= ``below`` at the
+    surface, NaN when the column has no value.
+
+    Parameters
+    ----------
+    z : array_like
+        Heights (d^s), ascending.
+    phi_s : array_like
+        phi^s on ``z``; NaN where there is no value.
+    h : float
+        Free-surface height (d^s).
+    below : float
+        phi^s below which a height counts as large particles only.
+
+    Returns
+    -------
+    float
+        The thickness (d^s).
+    """
+    z, p = np.asarray(z, float), np.asarray(phi_s, float)
+    if not np.isfinite(h):
+        raise ValueError(f"h must be finite, got {h}")
+    ok = np.isfinite(p) & (z <= h)
+    if not ok.any():
+        return float("nan")
+    mixed = z[ok][p[ok] >= below]
+    return float(h - mixed.max()) if len(mixed) else float(h - z[ok].min())
 
 
 def snapshot_column(snap, frame: int = -1, dz: float = 0.1) -> np.ndarray:

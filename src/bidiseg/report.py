@@ -328,8 +328,8 @@ def deep_tier(fig: str, tier: str = "deep", models: tuple[str, ...] = ()):
             if "initial_condition" in ds.dims:
                 for ic, ls in zip(ds.initial_condition.values, ("--", ":")):
                     ax.plot(ds.phi_s_ic.sel(phibar=pb, initial_condition=ic), ds.z, ls, color=colour, lw=0.8)
-        for kind, ls in zip(models, ("-", "-.")):
-            curves = fitting.model_on(ds, model.flux_from_params(kind, paper.TABLE1[(int(need.sel["R"]), kind)]))
+        for kind, ls in zip(models if (need.sel["R"], "cubic") in paper.TABLE1 else (), ("-", "-.")):
+            curves = fitting.model_on(ds, model.flux_from_params(kind, paper.TABLE1[(need.sel["R"], kind)]))
             for k, curve in enumerate(curves):
                 ax.plot(curve, ds.z, ls, color="k", lw=0.6, label=f"Table 1 {kind}" if k == 0 else None)
         if "initial_condition" in ds.dims:
