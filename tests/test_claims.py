@@ -310,8 +310,10 @@ def test_a_series_with_runs_not_regenerated_is_refuted_but_never_reproduced_by_t
     assert got["table1.R3.cubic.A"].measured["distance_in_stderr"] < 2  # fitted, shown, not judged
     other = verdicts("partother", ["fig14.R3.cubic_model"])["fig14.R3.cubic_model"]
     assert other.status == "not_reproduced" and other.measured["null_closer_at"] == [0.5], other
-    for tier, (lo, hi), want in (("layers_in", (0.45, 0.65), "inconclusive"), ("layers_out", (0.45, 0.95), "not_reproduced")):
-        layered_series(tier, tmp_path, 3, lo, hi, 4.0, phibars=(0.5,))
+    for tier, (lo, hi), layered, want in (("layers_in", (0.45, 0.65), True, "inconclusive"),
+                                          ("layers_out", (0.45, 0.95), True, "not_reproduced"),
+                                          ("layers_none", (0.45, 0.65), False, "inconclusive")):
+        layered_series(tier, tmp_path, 3, lo, hi, 4.0, layered=layered, phibars=(0.5,))
         (v,) = claims.evaluate(tier, root=tmp_path, only=["fig19.layering_range_R3"])
         assert v.status == want, (tier, v)
     layered_series("spacing", tmp_path, 6, 0.4, 0.7, 7.0, phibars=(0.4, 0.5))

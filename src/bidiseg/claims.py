@@ -1150,14 +1150,14 @@ def _range_claim(ctx, R: int) -> Outcome:
         meas["ungated"] = True
     if not steady:
         return Outcome("inconclusive", meas, [lo_p, hi_p], _coverage_note(absent, _gate_note(why)) or "no runs")
-    if not len(vals):
-        return Outcome("inconclusive" if why else "not_reproduced", meas, [lo_p, hi_p],
-                       "no §3.1 layer in any steady run" + (f"; {_gate_note(why)}" if why else ""))
+    note = _coverage_note(absent, _gate_note(why))
+    if not len(vals):  # no layer in the runs present: a part of the series may lack the concentrations that layer
+        return Outcome("inconclusive" if note else "not_reproduced", meas, [lo_p, hi_p],
+                       "no §3.1 layer in any steady run" + (f"; {note}" if note else ""))
     ok = abs(vals.min() - lo_p) <= 0.05 and abs(vals.max() - hi_p) <= 0.05
     if absent:  # a part of the series can narrow the range it spans, not widen it: only a layer outside refutes
         outside = vals.min() < lo_p - 0.05 or vals.max() > hi_p + 0.05
-        return Outcome("not_reproduced" if outside else "inconclusive", meas, [lo_p, hi_p],
-                       _coverage_note(absent, _gate_note(why)))
+        return Outcome("not_reproduced" if outside else "inconclusive", meas, [lo_p, hi_p], note)
     return Outcome("inconclusive" if why else ("reproduced" if ok else "not_reproduced"), meas, [lo_p, hi_p],
                    _gate_note(why))
 
