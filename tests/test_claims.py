@@ -303,6 +303,7 @@ def test_a_series_with_runs_not_regenerated_is_refuted_but_never_reproduced_by_t
     synthetic(3, "part", tmp_path, R=3, phibars=(0.3, 0.5, 0.7))
     synthetic(6, "part", tmp_path, R=6, phibars=(0.2, 0.3, 0.4, 0.7, 0.8, 0.9))
     synthetic(6, "partother", tmp_path, R=3, phibars=(0.5,))
+    synthetic(3, "partuniform", tmp_path, R=3, phibars=(0.5,), uniform=True)
     got = verdicts("part", ["fig14.R3.cubic_model", "fig14.R3.quintic_improves", "table1.R3.cubic.A",
                             "table1.R3.cubic.phi_n", "table1.R3.phi_n_above_one", "fig16.R6.root_near_0.6"])
     assert {k: v.status for k, v in got.items()} == dict.fromkeys(got, "inconclusive"), got
@@ -310,6 +311,8 @@ def test_a_series_with_runs_not_regenerated_is_refuted_but_never_reproduced_by_t
     assert got["table1.R3.cubic.A"].measured["distance_in_stderr"] < 2  # fitted, shown, not judged
     other = verdicts("partother", ["fig14.R3.cubic_model"])["fig14.R3.cubic_model"]
     assert other.status == "not_reproduced" and other.measured["null_closer_at"] == [0.5], other
+    flat = verdicts("partuniform", ["fig14.R3.cubic_model"])["fig14.R3.cubic_model"]  # no segregation at all
+    assert flat.status == "not_reproduced" and flat.measured["null_closer_at"] == [0.5], flat
     for tier, (lo, hi), layered, want in (("layers_in", (0.45, 0.65), True, "inconclusive"),
                                           ("layers_out", (0.45, 0.95), True, "not_reproduced"),
                                           ("layers_none", (0.45, 0.65), False, "inconclusive")):

@@ -386,25 +386,30 @@ def _gate_note(why: dict, label: str = "phibar") -> str:
     return "not gated in: " + "; ".join(f"{label} {k:g}: {r}" for k, r in sorted(why.items()))
 
 
+def _missing(want, have) -> list:
+    """The values of ``want`` with none of ``have`` close to them (the runs a claim needs that are not there)."""
+    return [w for w in want if not np.any(np.isclose(w, np.asarray(list(have), float)))]
+
+
 def _absent(ds, R: float, theta: float) -> list[float]:
     """The phibar Table 2 lists for the series (R, theta) that ``ds`` does not hold (not regenerated yet)."""
-    want = [r.phibar for r in paper.TABLE2 if r.R == R and r.theta == theta and r.phibar is not None]
-    return [pb for pb in want if not np.any(np.isclose(ds.phibar.values, pb))]
+    return _missing([r.phibar for r in paper.TABLE2 if r.R == R and r.theta == theta and r.phibar is not None],
+                    ds.phibar.values)
 
 
 def _runs(steady: list) -> str:
     return f"{len(steady)} steady run" + ("" if len(steady) == 1 else "s")
 
 
-def _coverage_note(absent: list, note: str = "") -> str:
-    """``note`` joined with the series' runs not regenerated (:func:`_absent`)."""
-    return "; ".join(x for x in (note, f"not regenerated: phibar {absent}" if absent else "") if x)
+def _coverage_note(absent: list, note: str = "", label: str = "phibar") -> str:
+    """``note`` joined with the runs not regenerated (:func:`_absent`)."""
+    return "; ".join(x for x in (note, f"not regenerated: {label} {absent}" if absent else "") if x)
 
 
 def _tally(measured, expected, fails: list, absent: list, why: dict, label: str = "phibar") -> Outcome:
     """One verdict over several runs: not reproduced when a steady run violates the claim; reproduced when every
     run is present, steady and satisfies it; inconclusive otherwise (the reason names the absent, ungated runs)."""
-    note = "; ".join(x for x in (_gate_note(why, label), f"not regenerated: {label} {absent}" if absent else "") if x)
+    note = _coverage_note(absent, _gate_note(why, label), label)
     if fails:
         return Outcome("not_reproduced", measured, expected, f"steady runs violating it: {label} {fails}"
                        + (f"; {note}" if note else ""))
@@ -426,7 +431,7 @@ def _per_run(ctx: Context, R: float, theta: float, phibars, predicate: Callable[
     ds = ctx.profiles(R, theta)
     want = list(phibars if phibars is not None else paper.PHIBARS)
     have = [float(pb) for pb in ds.phibar.values if np.any(np.isclose(pb, want))]
-    absent = [w for w in want if not np.any(np.isclose(w, have))]
+    absent = _missing(want, have)
     steady, why = steady_runs(ds.sel(phibar=have) if have else ds.isel(phibar=[]))
     checks = {pb: predicate(_column(ds, pb), pb) for pb in have}
     values = {f"{pb:g}": v for pb, (_, v) in checks.items()}
@@ -1134,7 +1139,7 @@ def _steady_layers(ctx, R: int):
         if np.any(np.isclose(scan.phibar.values, pb)):
             out[round(float(pb), 6)] = layers.of_steady_run(scan, prof, float(pb))
     # the series' runs Table 2 lists that lack a profile or a cgscan here
-    absent = [pb for pb in paper.PHIBARS if not any(np.isclose(pb, k) for k in out)]
+    absent = _missing(paper.PHIBARS, out)
     return out, steady, why, absent
 
 
