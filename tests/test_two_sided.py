@@ -109,6 +109,24 @@ def test_the_noise_of_a_two_sided_series_is_that_of_the_mean_of_its_starts(tmp_p
     assert claims._noise(alone) == pytest.approx(np.sqrt(np.nanmean(se**2)), rel=1e-12)
 
 
+def test_the_noise_of_two_starts_holds_their_systematic_difference():
+    """Starts offset by a constant 0.03 (more than their sampling noise, sigma / sqrt(10) = 0.003): the mean's
+    noise is the between-start estimate, abs(delta) / 2 = 0.015, not the within-start sigma / sqrt(20) = 0.0022
+    (the old rule's, which let a model claim be refuted by differences the starts themselves do not resolve)."""
+    import xarray as xr
+
+    rng = np.random.default_rng(4)
+    sigma, nz = 0.01, 400
+    samples = 0.5 + sigma * rng.standard_normal((1, 2, N_SAMPLES, nz))
+    samples[:, 1] += 0.03
+    ds = xr.Dataset({"phi_s_samples": (("phibar", "initial_condition", "sample", "z"), samples),
+                     "phi_s_ic": (("phibar", "initial_condition", "z"), samples.mean(axis=2))},
+                    coords={"phibar": [PHIBAR], "initial_condition": list(products.INITIAL_CONDITIONS)})
+    assert claims._noise(ds) == pytest.approx(0.015, rel=0.1)
+    ds["phi_s_ic"][0, 1, :nz // 2] = np.nan  # where one start has no value, the mean is that start's: within only
+    assert claims._noise(ds) == pytest.approx(np.sqrt((0.015**2 + (sigma**2 / N_SAMPLES)) / 2), rel=0.1)
+
+
 def test_starts_that_disagree_are_not_certified(tmp_path):
     """The null: the two starts reached different states (large grains 15 d^s higher in one)."""
     a = _fake_run(tmp_path, "small_on_top", seed=1)

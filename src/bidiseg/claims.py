@@ -536,21 +536,41 @@ def _noise(sub) -> float:
     height has one.
 
     A two-sided series (an ``initial_condition`` dimension, §2.1) holds the mean of the starts with a value at each
-    height (``phi_s_ic`` finite), so its standard error there is sqrt(sum of their se^2) / their number; NaN where
-    one of them has no standard error (a single sample there)."""
-    se = []
+    height (``phi_s_ic`` finite).  Its standard error there is the larger, over the run's heights in the mean square,
+    of two estimates: from within the starts, sqrt(sum of their se^2) / their number (NaN where one of them has a
+    single sample), and from between them, their means' sample standard deviation / sqrt(their number) (for two,
+    abs(delta phi^s) / 2, which also holds any systematic difference between the starts: the certificate lets them
+    differ by up to K_SIGMA of their noise)."""
+    se2 = []
     for pb in sub.phibar.values:
         s = sub.phi_s_samples.sel(phibar=pb)
         if "initial_condition" not in s.dims:
-            se.append(_standard_error(s.values))
+            se2.append(_standard_error(s.values) ** 2)
             continue
-        per = np.array([_standard_error(s.sel(initial_condition=ic).values) for ic in s.initial_condition.values])
-        n = np.sum(np.isfinite(sub.phi_s_ic.sel(phibar=pb).transpose("initial_condition", "z").values), axis=0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            se.append(np.where((n > 0) & (np.sum(np.isfinite(per), axis=0) == n),
-                               np.sqrt(np.nansum(per**2, axis=0)) / np.maximum(n, 1), np.nan))
-    se = np.array(se)
-    return float(np.sqrt(np.nanmean(se**2))) if np.isfinite(se).any() else float("nan")
+        se2.append(_two_start_se2(s, sub.phi_s_ic.sel(phibar=pb)))
+    se2 = np.concatenate(se2)
+    return float(np.sqrt(np.nanmean(se2))) if np.isfinite(se2).any() else float("nan")
+
+
+def _two_start_se2(samples, means) -> np.ndarray:
+    """Squared standard error per height of the mean of a run's starts (see :func:`_noise`): the within-start or
+    the between-start estimate, whichever is larger in the mean over the heights where both exist (where only one
+    start has a value, its own)."""
+    ics = samples.initial_condition.values
+    per = np.array([_standard_error(samples.sel(initial_condition=ic).values) for ic in ics])
+    m = means.transpose("initial_condition", "z").values
+    n = np.sum(np.isfinite(m), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        have = np.isfinite(m)  # the starts in the mean at each height, each needing its standard error there
+        within = np.where((n > 0) & np.all(~have | np.isfinite(per), axis=0),
+                          np.nansum(np.where(have, per**2, 0.0), axis=0) / np.maximum(n, 1) ** 2, np.nan)
+        mean = np.nansum(m, axis=0) / np.maximum(n, 1)
+        var = np.nansum((m - mean) ** 2, axis=0) / np.maximum(n - 1, 1)
+        between = np.where(n >= 2, var / np.maximum(n, 1), np.nan)
+    both = np.isfinite(within) & np.isfinite(between)
+    if both.any() and np.mean(between[both]) > np.mean(within[both]):
+        return np.where(np.isfinite(between), between, within)  # a single start's heights keep its own
+    return within
 
 
 def _model_claim(ctx, R: int, theta: float, kind: str) -> Outcome:
