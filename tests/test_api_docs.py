@@ -37,6 +37,7 @@ MODULES = [
     "bidiseg.data.zenodo",
     "bidiseg.dem.products",
     "bidiseg.dem.catalogue",
+    "bidiseg.dem.layout",
     "bidiseg.graph",
     "bidiseg.runid",
     "bidiseg.dem.checkpoint",

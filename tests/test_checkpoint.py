@@ -219,3 +219,17 @@ def test_a_finished_start_is_let_go_once_its_pair_is_certified_or_its_rounds_are
     (run / "scene.json").write_text("{")
     assert not checkpoint.continuable(run)  # unreadable: not kept, and save does not fail on it
     assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []
+
+
+def test_dump_names_are_frozen(tmp_path):
+    """Checkpoints in data/inflight and the run directories in flight hold dumps by these names
+    (bidiseg.dem.layout): renaming them would orphan every run's samples, so the names are frozen here."""
+    from bidiseg.dem import layout
+
+    assert layout.dump_file(tmp_path, layout.SAMPLE, 7) == tmp_path / "dumps" / "sample_007.txt"
+    assert layout.dump_name(layout.SPACETIME, 12) == "spacetime_00012"
+    for name in ("sample_010.txt", "sample_002.txt", "spacetime_00001.txt", "base.txt"):
+        (tmp_path / "dumps").mkdir(exist_ok=True)
+        (tmp_path / "dumps" / name).touch()
+    assert [p.name for p in layout.dump_files(tmp_path, layout.SAMPLE)] == ["sample_002.txt", "sample_010.txt"]
+    assert [p.name for p in layout.dump_files(tmp_path, layout.SPACETIME)] == ["spacetime_00001.txt"]

@@ -210,7 +210,18 @@ def velocity_drift(t: np.ndarray, u: np.ndarray, tol: float = U_DRIFT_TOL) -> tu
     """
     du, se, crit = com_drift(t, u)
     scale = abs(float(np.mean(u))) or 1.0
-    return du / scale, se / scale, bool(abs(du) + crit * se <= tol * scale)
+    return du / scale, se / scale, _velocity_level(du / scale, se / scale, crit, tol)
+
+
+def _com_level(drift: float, noise: float, crit: float) -> bool:
+    """The centre-of-mass part of :func:`drift_test`: the drift inside its 99 % interval of zero."""
+    return bool(abs(drift) <= crit * noise)
+
+
+def _velocity_level(du: float, se: float, crit: float, tol: float = U_DRIFT_TOL) -> bool:
+    """The velocity part of :func:`drift_test` (:func:`velocity_drift`): drift plus its 99 % error within ``tol``,
+    both as fractions of the mean velocity."""
+    return bool(abs(du) + crit * se <= tol)
 
 
 def held_by(window: dict, n: int) -> dict[str, str]:
@@ -240,10 +251,10 @@ def held_by(window: dict, n: int) -> dict[str, str]:
     crit = _t99(n - 2)
     out = {}
     com, noise = float(window["com_drift"]), float(window["com_noise"])
-    if not abs(com) <= crit * noise:
+    if not _com_level(com, noise, crit):
         out["centre of mass"] = f"drift {com:+.2f} d^s outside its 99 % interval +-{crit * noise:.2f}"
     du, se = float(window.get("u_drift", np.nan)), float(window.get("u_noise", np.nan))
-    if np.isfinite(du) and np.isfinite(se) and not abs(du) + crit * se <= U_DRIFT_TOL:
+    if np.isfinite(du) and np.isfinite(se) and not _velocity_level(du, se, crit):
         out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.2f} + {crit:.2f} x {100 * se:.2f} = "
                            f"{100 * (abs(du) + crit * se):.2f} % > {100 * U_DRIFT_TOL:g} %")
     return out
@@ -268,7 +279,7 @@ def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = Non
         NaN without velocities) and ``steady``.
     """
     drift, noise, crit = com_drift(t, z_com)
-    ok = abs(drift) <= crit * noise
+    ok = _com_level(drift, noise, crit)
     u_drift = u_noise = float("nan")
     if u_mean is not None and np.all(np.isfinite(u := np.asarray(u_mean, float))):
         u_drift, u_noise, u_ok = velocity_drift(t, u)

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from ..cbook import sha256 as file_sha256
+from .layout import SAMPLE, dump_name
 
 __all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek",
            "continuable"]
@@ -80,7 +81,7 @@ def _set_aside(state: dict) -> set[str]:
     only moves on, so the worker never reads them again, and a checkpoint leaves them out (they stay in the run
     directory)."""
     win = state.get("sample_window")
-    return set() if win is None else {f"sample_{i:03d}.txt" for i in range(int(win["first"]))}
+    return set() if win is None else {f"{dump_name(SAMPLE, i)}.txt" for i in range(int(win["first"]))}
 
 
 def _pack(run: Path, blobs: dict[str, bytes]) -> bytes:

@@ -15,6 +15,7 @@ import numpy as np
 import xarray as xr
 
 from .. import __version__, coarse, dumps, paper
+from .layout import SAMPLE, SPACETIME, dump_file, dump_files
 from .scene import Scene
 from .species import Species
 
@@ -131,11 +132,11 @@ def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
 def _sample_files(run_dir: Path, state: dict) -> list[Path]:
     """The sample dumps a run's products use: all of them, or for a resampled run (state ``sample_window``) its last
     ``n_samples``, the earlier ones set aside as the approach to steady state."""
-    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    files = dump_files(run_dir, SAMPLE)
     win = state.get("sample_window")
     if win is None:
         return files
-    want = [run_dir / "dumps" / f"sample_{i:03d}.txt" for i in range(int(win["first"]), int(state["samples"]))]
+    want = [dump_file(run_dir, SAMPLE, i) for i in range(int(win["first"]), int(state["samples"]))]
     missing = [f.name for f in want if not f.exists()]
     if missing:
         raise RuntimeError(f"{run_dir}: sample dumps of its window missing: {', '.join(missing)}")
@@ -171,7 +172,7 @@ def sample_stats(run_dir: Path, scene: Scene, indices) -> tuple[np.ndarray, np.n
     """
     rows = []
     for i in indices:
-        d = read_dump(Path(run_dir) / "dumps" / f"sample_{i:03d}.txt")
+        d = read_dump(dump_file(run_dir, SAMPLE, i))
         rows.append(_dump_stats(d, d["z"], d["diameter"], scene))
     t, u, z = (np.array(c, float) for c in zip(*rows)) if rows else (np.empty(0),) * 3
     return t, u, z
@@ -714,8 +715,8 @@ SNAPSHOT_EVERY = 100.0
 
 def _frames(run_dir: Path, scene: Scene) -> list[Path]:
     """The last steady sample; for a run with space-time dumps also its frames at t = 120 and every 100."""
-    frames = sorted((run_dir / "dumps").glob("sample_*.txt"))[-1:]
-    st = sorted((run_dir / "dumps").glob("spacetime_*.txt"))
+    frames = dump_files(run_dir, SAMPLE)[-1:]
+    st = dump_files(run_dir, SPACETIME)
     if st:
         every = scene.outputs.spacetime_every
         t = (np.arange(len(st)) + 1) * every
@@ -793,7 +794,7 @@ def spacetime(run_dir: Path, c: float = paper.C_FINE) -> xr.Dataset:
     scene, state, prov = run_info(run_dir)
     _require(scene, "spacetime", run_dir)
     R = scene.particles.R
-    files = sorted((run_dir / "dumps").glob("spacetime_*.txt")) or sorted((run_dir / "dumps").glob("sample_*.txt"))
+    files = dump_files(run_dir, SPACETIME) or dump_files(run_dir, SAMPLE)
     if not files:
         raise RuntimeError(f"{run_dir}: no space-time dumps (the scene did not request them)")
     first = read_dump(files[0])
@@ -866,7 +867,7 @@ def field2d(run_dir: Path, c: float = paper.C_FINE, strain_window: float = 25.0)
     """
     scene, _, prov = run_info(run_dir)
     _require(scene, "field2d", run_dir)
-    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    files = dump_files(run_dir, SAMPLE)
     every = scene.outputs.sample_every * scene.flow.gammadot
     keep = files[-max(1, int(round(strain_window / every))):]
     box = _box_from_dump(read_dump(keep[0]))
@@ -912,7 +913,7 @@ def rdf_dataset(run_dir: Path, dr: float = 0.01, windows: tuple[tuple[float, flo
 
     scene, state, prov = run_info(run_dir)
     _require(scene, "rdf", run_dir)
-    files = sorted((run_dir / "dumps").glob("sample_*.txt"))
+    files = dump_files(run_dir, SAMPLE)
     if not files:
         raise RuntimeError(f"{run_dir}: no snapshots")
     every = scene.outputs.sample_every

@@ -13,6 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
+from .layout import SAMPLE, dump_file, dump_files
 from .scene import Scene
 
 __all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "run_time_left",
@@ -231,9 +232,9 @@ def _first_kept(d: Path, st: dict) -> int:
     """The first sample from which a run directory holds every sample dump to its last: 0, or for a run restored
     from a checkpoint (which leaves out the dumps before its window, :mod:`bidiseg.dem.checkpoint`) its window's
     first sample."""
-    have = {p.name for p in (d / "dumps").glob("sample_*.txt")}
+    have = {p.name for p in dump_files(d, SAMPLE)}
     first = st["samples"]
-    while first > 0 and f"sample_{first - 1:03d}.txt" in have:
+    while first > 0 and dump_file(d, SAMPLE, first - 1).name in have:
         first -= 1
     return first
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..deck import wall_commands
 from ..flow import Flow
+from ..layout import SAMPLE, SPACETIME, dump_name
 from ..place import Placement, draw_diameters, lattice, monolayer
 from ..species import Species, sphere_mass
 
@@ -287,7 +288,7 @@ class InclinedPlane(Flow):
             com = float(w.lmp.extract_variable("comL"))
             st["history"].append([t, vx, com])
             if sc.outputs.spacetime and t - st["stage_start"] >= (st["spacetime"] + 1) * sc.outputs.spacetime_every - 1e-9:
-                w.dump(f"spacetime_{st['spacetime']:05d}", "flow", sc.outputs.velocity)
+                w.dump(dump_name(SPACETIME, st["spacetime"]), "flow", sc.outputs.velocity)
                 st["spacetime"] += 1
             if w.steady_reached(t) or t - st["stage_start"] >= sc.steady.t_max:
                 st["steady_at"] = t if w.steady_reached(t) else None
@@ -305,7 +306,7 @@ class InclinedPlane(Flow):
             first = False
             st["wall"] += wall
             if w.reached(t_next):
-                w.dump(f"sample_{st['samples']:03d}", "flow", sc.outputs.velocity)
+                w.dump(dump_name(SAMPLE, st["samples"]), "flow", sc.outputs.velocity)
                 st["samples"] += 1
             w.save()
             w.progress(wall, n_flow * w.last_steps)

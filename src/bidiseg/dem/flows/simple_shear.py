@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..flow import Flow
+from ..layout import SAMPLE, dump_name
 from ..place import Placement, draw_diameters, lattice
 from ..species import Species
 
@@ -139,7 +140,7 @@ class SimpleShear(Flow):
             first = False
             st["wall"] += wall
             if w.reached(t_next):
-                w.dump(f"sample_{st['samples']:03d}", "all", sc.outputs.velocity)
+                w.dump(dump_name(SAMPLE, st["samples"]), "all", sc.outputs.velocity)
                 st["samples"] += 1
             if w.reached(t_end):
                 st["stage"] = "done"

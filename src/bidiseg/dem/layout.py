@@ -1,0 +1,76 @@
+"""Where a run directory keeps its dumps, and what they are called: one place for the names the worker writes and
+the products, checkpoints and resumes read.
+
+A run directory holds ``dumps/base.txt`` (the frozen base), and numbered dumps of each kind, ``dumps/<kind>_NNN.txt``
+(:func:`dump_name`):
+``sample`` (the profiles' snapshots, Appendix B) and ``spacetime`` (the chute's space-time diagram, figure 5).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["DUMPS", "SAMPLE", "SPACETIME", "dump_name", "dump_file", "dump_files"]
+
+#: the run directory's sub-directory of dumps
+DUMPS = "dumps"
+#: the kinds of numbered dump
+SAMPLE, SPACETIME = "sample", "spacetime"
+#: digits of each kind's number (zero-padded, so the names sort in number order)
+_WIDTH = {SAMPLE: 3, SPACETIME: 5}
+
+
+def dump_name(kind: str, i: int) -> str:
+    """The ``i``-th dump of ``kind``, without its ``.txt`` (as the worker's ``write_dump`` takes it).
+
+    Parameters
+    ----------
+    kind : str
+        :data:`SAMPLE` or :data:`SPACETIME`.
+    i : int
+        Its number, from 0.
+
+    Returns
+    -------
+    str
+        ``<kind>_NNN`` (five digits for :data:`SPACETIME`).
+    """
+    return f"{kind}_{int(i):0{_WIDTH[kind]}d}"
+
+
+def dump_file(run_dir: Path, kind: str, i: int) -> Path:
+    """The path of the ``i``-th dump of ``kind`` in a run directory.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run directory.
+    kind : str
+        :data:`SAMPLE` or :data:`SPACETIME`.
+    i : int
+        Its number, from 0.
+
+    Returns
+    -------
+    Path
+        ``run_dir/dumps/<dump_name>.txt`` (which need not exist).
+    """
+    return Path(run_dir) / DUMPS / f"{dump_name(kind, i)}.txt"
+
+
+def dump_files(run_dir: Path, kind: str) -> list[Path]:
+    """Every dump of ``kind`` a run directory holds.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run directory.
+    kind : str
+        :data:`SAMPLE` or :data:`SPACETIME`.
+
+    Returns
+    -------
+    list of Path
+        In number order; empty if there are none.
+    """
+    return sorted((Path(run_dir) / DUMPS).glob(f"{kind}_*.txt"))
