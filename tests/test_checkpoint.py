@@ -233,3 +233,17 @@ def test_dump_names_are_frozen(tmp_path):
         (tmp_path / "dumps" / name).touch()
     assert [p.name for p in layout.dump_files(tmp_path, layout.SAMPLE)] == ["sample_002.txt", "sample_010.txt"]
     assert [p.name for p in layout.dump_files(tmp_path, layout.SPACETIME)] == ["spacetime_00001.txt"]
+
+
+def test_dump_files_order_by_number_past_the_padding(tmp_path):
+    """sample_1000 comes after sample_999 (string order would put it before sample_101); a float number raises."""
+    from bidiseg.dem import layout
+
+    (tmp_path / "dumps").mkdir()
+    for i in (999, 1000, 101):
+        layout.dump_file(tmp_path, layout.SAMPLE, i).touch()
+    assert [p.name for p in layout.dump_files(tmp_path, layout.SAMPLE)] == [
+        "sample_101.txt", "sample_999.txt", "sample_1000.txt"]
+    assert layout.base_file(tmp_path) == tmp_path / "dumps" / "base.txt"
+    with pytest.raises(TypeError):
+        layout.dump_name(layout.SAMPLE, 3.0)

@@ -125,6 +125,7 @@ def test_the_noise_of_two_starts_holds_their_systematic_difference():
     assert claims._noise(ds) == pytest.approx(0.015, rel=0.1)
     ds["phi_s_ic"][0, 1, :nz // 2] = np.nan  # where one start has no value, the mean is that start's: within only
     assert claims._noise(ds) == pytest.approx(np.sqrt((0.015**2 + (sigma**2 / N_SAMPLES)) / 2), rel=0.1)
+    assert np.isnan(claims._noise(ds.isel(phibar=slice(0, 0))))  # no run: no noise estimate
 
 
 def test_starts_that_disagree_are_not_certified(tmp_path):

@@ -540,7 +540,11 @@ def _noise(sub) -> float:
     of two estimates: from within the starts, sqrt(sum of their se^2) / their number (NaN where one of them has a
     single sample), and from between them, their means' sample standard deviation / sqrt(their number) (for two,
     abs(delta phi^s) / 2, which also holds any systematic difference between the starts: the certificate lets them
-    differ by up to K_SIGMA of their noise)."""
+    differ by up to K_SIGMA of their noise).  The larger of the two is a conservative (upper) estimate: with no
+    systematic difference it is on average 1.06 (20 independent heights) to 1.02 (200) times the within-start
+    error, more where heights are correlated, as coarse-grained ones are (the between-start
+    one alone is unbiased but has one degree of freedom per height); a larger noise only makes a model claim
+    inconclusive more often, in either direction."""
     se2 = []
     for pb in sub.phibar.values:
         s = sub.phi_s_samples.sel(phibar=pb)
@@ -548,7 +552,7 @@ def _noise(sub) -> float:
             se2.append(_standard_error(s.values) ** 2)
             continue
         se2.append(_two_start_se2(s, sub.phi_s_ic.sel(phibar=pb)))
-    se2 = np.concatenate(se2)
+    se2 = np.concatenate(se2) if se2 else np.array([np.nan])  # no run: no noise estimate
     return float(np.sqrt(np.nanmean(se2))) if np.isfinite(se2).any() else float("nan")
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from . import paper
 from .dem.checkpoint import CheckpointError  # stdlib only: keeps `--help` light
+from .dem.layout import DUMPS
 
 __all__ = ["main", "UserError", "TIER_NAMES"]
 
@@ -154,7 +155,7 @@ def _projection(d: Path | None) -> str:
     else '' (and for a checkpoint, ``d`` None: its dumps are packed)."""
     from .dem.run import projected_end
 
-    if d is None or not (d / "dumps").is_dir():
+    if d is None or not (d / DUMPS).is_dir():
         return ""
     p = projected_end(d)
     if p is None:

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from ..cbook import sha256 as file_sha256
-from .layout import SAMPLE, dump_name
+from .layout import DUMPS, SAMPLE, dump_name
 
 __all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek",
            "continuable"]
@@ -92,10 +92,10 @@ def _pack(run: Path, blobs: dict[str, bytes]) -> bytes:
             info = tarfile.TarInfo(name)
             info.size, info.mtime = len(data), int(time.time())
             tar.addfile(info, io.BytesIO(data))
-        dumps = run / "dumps"
+        dumps = run / DUMPS
         for p in sorted(dumps.glob("*.txt")) if dumps.is_dir() else []:
             if p.name not in skip:
-                tar.add(p, arcname=f"dumps/{p.name}")
+                tar.add(p, arcname=f"{DUMPS}/{p.name}")
     return buf.getvalue()
 
 
@@ -275,7 +275,7 @@ def restore(run: Path, src: Path | None = None) -> bool:
     tmp.mkdir(parents=True)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
         tar.extractall(tmp, filter="data")
-    (tmp / "dumps").mkdir(exist_ok=True)
+    (tmp / DUMPS).mkdir(exist_ok=True)
     run.parent.mkdir(parents=True, exist_ok=True)
     if run.exists():  # an empty directory (e.g. made by a failed start): replace it
         shutil.rmtree(run)

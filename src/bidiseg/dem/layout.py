@@ -1,22 +1,26 @@
 """Where a run directory keeps its dumps, and what they are called: one place for the names the worker writes and
 the products, checkpoints and resumes read.
 
-A run directory holds ``dumps/base.txt`` (the frozen base), and numbered dumps of each kind, ``dumps/<kind>_NNN.txt``
+A run directory holds ``dumps/base.txt`` (the frozen base, :func:`base_file`), and numbered dumps of each kind,
+``dumps/<kind>_NNN.txt``
 (:func:`dump_name`):
 ``sample`` (the profiles' snapshots, Appendix B) and ``spacetime`` (the chute's space-time diagram, figure 5).
 """
 
 from __future__ import annotations
 
+import operator
 from pathlib import Path
 
-__all__ = ["DUMPS", "SAMPLE", "SPACETIME", "dump_name", "dump_file", "dump_files"]
+__all__ = ["DUMPS", "BASE", "SAMPLE", "SPACETIME", "dump_name", "dump_file", "dump_files", "base_file"]
 
 #: the run directory's sub-directory of dumps
 DUMPS = "dumps"
+#: the frozen base's dump (one, unnumbered)
+BASE = "base"
 #: the kinds of numbered dump
 SAMPLE, SPACETIME = "sample", "spacetime"
-#: digits of each kind's number (zero-padded, so the names sort in number order)
+#: digits of each kind's number (zero-padded; :func:`dump_files` orders by the number itself, past these widths too)
 _WIDTH = {SAMPLE: 3, SPACETIME: 5}
 
 
@@ -28,14 +32,14 @@ def dump_name(kind: str, i: int) -> str:
     kind : str
         :data:`SAMPLE` or :data:`SPACETIME`.
     i : int
-        Its number, from 0.
+        Its number, from 0 (an integer: a float raises TypeError).
 
     Returns
     -------
     str
         ``<kind>_NNN`` (five digits for :data:`SPACETIME`).
     """
-    return f"{kind}_{int(i):0{_WIDTH[kind]}d}"
+    return f"{kind}_{operator.index(i):0{_WIDTH[kind]}d}"
 
 
 def dump_file(run_dir: Path, kind: str, i: int) -> Path:
@@ -71,6 +75,23 @@ def dump_files(run_dir: Path, kind: str) -> list[Path]:
     Returns
     -------
     list of Path
-        In number order; empty if there are none.
+        In number order (``sample_1000`` after ``sample_999``); empty if there are none.
     """
-    return sorted((Path(run_dir) / DUMPS).glob(f"{kind}_*.txt"))
+    files = (Path(run_dir) / DUMPS).glob(f"{kind}_*.txt")
+    return sorted((p for p in files if p.stem[len(kind) + 1:].isdigit()), key=lambda p: int(p.stem[len(kind) + 1:]))
+
+
+def base_file(run_dir: Path) -> Path:
+    """The frozen base's dump of a chute run directory.
+
+    Parameters
+    ----------
+    run_dir : Path
+        The run directory.
+
+    Returns
+    -------
+    Path
+        ``run_dir/dumps/base.txt`` (which need not exist).
+    """
+    return Path(run_dir) / DUMPS / f"{BASE}.txt"

@@ -15,7 +15,7 @@ import numpy as np
 import xarray as xr
 
 from .. import __version__, coarse, dumps, paper
-from .layout import SAMPLE, SPACETIME, dump_file, dump_files
+from .layout import SAMPLE, SPACETIME, base_file, dump_file, dump_files
 from .scene import Scene
 from .species import Species
 
@@ -109,7 +109,7 @@ def base_top(run_dir: Path) -> float:
     float
         The base top in the simulation's z coordinate (d^s): the origin of z in a chute run's products.
     """
-    base = read_dump(run_dir / "dumps" / "base.txt")
+    base = read_dump(base_file(run_dir))
     return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
 
 

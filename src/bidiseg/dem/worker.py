@@ -21,6 +21,7 @@ from pathlib import Path
 from . import deck, place
 from .checkpoint import file_sha256, verify_restart
 from .engine import preload_mpi
+from .layout import DUMPS
 from .scene import Scene
 
 __all__ = ["Worker", "main"]
@@ -60,7 +61,7 @@ class Worker:
 
             self._lock = hold(run_dir)
         self.threads = threads
-        (run_dir / "dumps").mkdir(exist_ok=True)
+        (run_dir / DUMPS).mkdir(exist_ok=True)
         self.state_path = run_dir / "state.json"
         self.state = json.loads(self.state_path.read_text()) if self.state_path.exists() else None
         self.dt = self.scene.contact.dt
@@ -182,10 +183,10 @@ class Worker:
             Also write vx, vy, vz.
         """
         cols = "id type diameter x y z" + (" vx vy vz" if velocity else "")
-        tmp = self.dir / "dumps" / f"{name}.tmp"
+        tmp = self.dir / DUMPS / f"{name}.tmp"
         self.lmp.command(f"write_dump {group} custom {tmp} {cols} modify sort id")
         if self.rank == 0:
-            os.replace(tmp, self.dir / "dumps" / f"{name}.txt")
+            os.replace(tmp, self.dir / DUMPS / f"{name}.txt")
 
     # -- stages --
     def start(self) -> bool:

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..deck import wall_commands
 from ..flow import Flow
-from ..layout import SAMPLE, SPACETIME, dump_name
+from ..layout import BASE, SAMPLE, SPACETIME, dump_name
 from ..place import Placement, draw_diameters, lattice, monolayer
 from ..species import Species, sphere_mass
 
@@ -295,7 +295,7 @@ class InclinedPlane(Flow):
                 st["stage"], st["stage_start"] = "sample", t
             w.save()
             w.progress(wall, n_flow * w.last_steps)
-        w.dump("base", "base", False)
+        w.dump(BASE, "base", False)
         while st["stage"] == "sample":
             if self.sampled_enough(w):  # judged on resuming too: a run adopted into resampling may be done
                 st["stage"] = "done"
