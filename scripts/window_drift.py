@@ -1,0 +1,65 @@
+"""Does a deep run's phi^s move while its velocity creeps?  A hand measurement on run directories (not the archive).
+
+    python scripts/window_drift.py RUN_DIR FIRST [OTHER_RUN_DIR]
+
+reads every sample dump of RUN_DIR from sample FIRST on (a resampled run's set-aside samples included), compares
+its first and last 10 samples (mean velocity, large-grain centre of mass, phi^s by the certificate's
+``steadiness.agreement``), and the RMS distance of each window's mean profile, and of OTHER_RUN_DIR's window, from
+Table 1's cubic models of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta25.nc``).
+Session 16 ran it on the R = 3, phibar = 0.5 pair (data/README.md).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from bidiseg import fitting, model, paper, steadiness
+from bidiseg.dem import products
+
+
+def samples_from(run_dir: Path, first: int | None) -> dict:
+    """The run's sampled profiles from sample ``first`` on (None: its products' own window)."""
+    if first is None:
+        return products.sampled_profiles(run_dir)
+    orig = products.run_info
+
+    def run_info(rd):
+        sc, st, x = orig(rd)
+        return sc, dict(st, sample_window=dict(st["sample_window"], first=first)), x
+
+    products.run_info = run_info
+    try:
+        return products.sampled_profiles(run_dir)
+    finally:
+        products.run_info = orig
+
+
+def main(run_dir: str, first: str, other: str | None = None) -> None:
+    p = samples_from(Path(run_dir), int(first))
+    phi, t, u, zc = (np.array([pr.phi_s for pr in p["profiles"]]), np.asarray(p["t"]), np.asarray(p["u_mean"]),
+                     np.asarray(p["z_com"]))
+    a, b = slice(0, 10), slice(len(phi) - 10, len(phi))
+    ok = np.all(np.isfinite(phi), axis=0)
+    g = steadiness.agreement(phi[a][:, ok], phi[b][:, ok])
+    print(f"first window t {t[a][0]:g}-{t[a][-1]:g}: u {u[a].mean():.2f}, COM {zc[a].mean():.2f} d^s; "
+          f"last t {t[b][0]:g}-{t[b][-1]:g}: u {u[b].mean():.2f} ({100 * (u[b].mean() / u[a].mean() - 1):+.2f} %), "
+          f"COM {zc[b].mean():.2f} d^s")
+    print(f"phi^s first vs last window: chi {g.chi:.2f}, max {g.max_abs_diff:.4f}, rms {g.rms_diff:.4f}, "
+          f"noise {g.noise:.4f}")
+    sc = p["scene"]
+    ds = xr.open_dataset(f"data/deep/profiles_R{sc.particles.R:g}_theta25.nc").sel(phibar=[sc.particles.phibar])
+    curves = {f"R{R} cubic": fitting.model_on(ds, model.flux_from_params("cubic", paper.TABLE1[(R, "cubic")]))[0]
+              for R in (3, 6)}
+    profiles = {"first window": (np.nanmean(phi[a], 0), p["z"]), "last window": (np.nanmean(phi[b], 0), p["z"])}
+    if other:
+        q = samples_from(Path(other), None)
+        profiles["other run"] = (np.nanmean([pr.phi_s for pr in q["profiles"]], 0), q["z"])
+    for name, (prof, z) in profiles.items():
+        on = np.interp(ds.z.values, z, prof, left=np.nan, right=np.nan)
+        print(f"{name}: RMS from " + ", ".join(f"{k} {fitting.rms(c, on):.4f}" for k, c in curves.items()))
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:])
