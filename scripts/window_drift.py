@@ -1,15 +1,21 @@
 """Does a deep run's phi^s move while its velocity creeps?  A hand measurement on run directories (not the archive).
 
-    python scripts/window_drift.py RUN_DIR FIRST [OTHER_RUN_DIR]
+    python scripts/window_drift.py RUN FIRST [OTHER_RUN]
 
-reads every sample dump of RUN_DIR from sample FIRST on (a resampled run's set-aside samples included), compares
-its first and last 10 samples (mean velocity, large-grain centre of mass, phi^s by the certificate's
-``steadiness.agreement``), and the RMS distance of each window's mean profile, and of OTHER_RUN_DIR's window, from
-Table 1's cubic models of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta25.nc``).
-Session 16 ran it on the R = 3, phibar = 0.5 pair (data/README.md).
+RUN is a run directory, or its dumps packed as in data/setaside/<run>.tar.xz.  The script reads every sample dump
+of RUN from sample FIRST on (a resampled run's set-aside samples included) and compares its first and last 10
+samples: mean velocity, large-grain centre of mass, and phi^s by the certificate's ``steadiness.agreement``.  It
+then gives the RMS distance of each window's mean profile, and of OTHER_RUN's window, from Table 1's cubic models
+of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta25.nc``).
+Session 16 ran it on the R = 3, phibar = 0.5 pair (data/README.md); from the repository alone:
+
+    python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25_largetop-deep-390515d92315488a.tar.xz 24 \
+        data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz
 """
 
 import sys
+import tarfile
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +42,24 @@ def samples_from(run_dir: Path, first: int | None) -> dict:
         products.run_info = orig
 
 
-def main(run_dir: str, first: str, other: str | None = None) -> None:
-    p = samples_from(Path(run_dir), int(first))
+def unpacked(run: str, into: Path) -> Path:
+    """A run directory: ``run`` itself, or a data/setaside archive unpacked under ``into`` by its run name."""
+    if not run.endswith(".tar.xz"):
+        return Path(run)
+    d = into / Path(run).name.removesuffix(".tar.xz")
+    with tarfile.open(run) as tar:
+        tar.extractall(d, filter="data")
+    return d
+
+
+def main(run: str, first: str, other: str | None = None) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        report(unpacked(run, Path(tmp)), int(first), other and unpacked(other, Path(tmp)))
+
+
+def report(run_dir: Path, first: int, other: Path | None) -> None:
+    """Print the comparison (module docstring)."""
+    p = samples_from(run_dir, first)
     phi, t, u, zc = (np.array([pr.phi_s for pr in p["profiles"]]), np.asarray(p["t"]), np.asarray(p["u_mean"]),
                      np.asarray(p["z_com"]))
     a, b = slice(0, 10), slice(len(phi) - 10, len(phi))
@@ -54,7 +76,7 @@ def main(run_dir: str, first: str, other: str | None = None) -> None:
               for R in (3, 6)}
     profiles = {"first window": (np.nanmean(phi[a], 0), p["z"]), "last window": (np.nanmean(phi[b], 0), p["z"])}
     if other:
-        q = samples_from(Path(other), None)
+        q = samples_from(other, None)
         profiles["other run"] = (np.nanmean([pr.phi_s for pr in q["profiles"]], 0), q["z"])
     for name, (prof, z) in profiles.items():
         on = np.interp(ds.z.values, z, prof, left=np.nan, right=np.nan)
