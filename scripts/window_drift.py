@@ -7,10 +7,13 @@ of RUN from sample FIRST on (a resampled run's set-aside samples included) and c
 samples: mean velocity, large-grain centre of mass, and phi^s by the certificate's ``steadiness.agreement``.  It
 then gives the RMS distance of each window's mean profile, and of OTHER_RUN's window, from Table 1's cubic models
 of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta25.nc``).
-Session 16 ran it on the R = 3, phibar = 0.5 pair (data/README.md); from the repository alone:
+Session 16 ran it on the R = 3, phibar = 0.5 pair (the table in data/README.md), from the repository alone, with
+FIRST = 14 and 24 for the large-on-top start and 6 for the small-on-top one (FIRST must begin a gapless run of
+samples; the packs lack large-on-top 7-13 and small-on-top 5):
 
     python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25_largetop-deep-390515d92315488a.tar.xz 24 \
         data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz
+    python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz 6
 """
 
 import sys
