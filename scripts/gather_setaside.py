@@ -7,13 +7,16 @@ re-keyed (tests/data/scene_rekeys.json, or an intermediate key in the git histor
 run's dataset keeps only its last samples, and a checkpoint leaves out the samples before its window, so the
 earlier ones survive only in the run directory and, piecemeal, in old checkpoints.  This collects every
 ``dumps/*.txt`` from the run directory (if present) and from every committed version of each key's checkpoint,
-refuses to go on if two copies of one sample differ or the samples' timesteps do not rise with their numbers, and
-packs them with the newest scene, state, provenance and base dump.
+skips a dump cut short (a checkpoint copies live dumps), and refuses to go on -- writing nothing -- if two copies
+of one sample differ, two copies of the base hold different grains, an earlier key has no checkpoint or is of
+another run (scene name, grain count), or the samples' timesteps do not rise with their numbers.  It packs them
+with the newest scene, state, provenance and base dump.
 """
 
 import argparse
 import hashlib
 import io
+import json
 import subprocess
 import sys
 import tarfile
@@ -34,35 +37,62 @@ def _versions(name: str):
             yield c[:7], out.stdout
 
 
+def _complete(data: bytes) -> bool:
+    """A whole text dump: its line count is the header's 9 plus its NUMBER OF ATOMS (a checkpoint copies live
+    dumps, so one caught half-written would be short)."""
+    lines = data.rstrip(b"\n").split(b"\n")
+    return len(lines) > 3 and lines[2].startswith(b"ITEM: NUMBER OF ATOMS") and len(lines) == 9 + int(lines[3])
+
+
+def _body(data: bytes) -> bytes:
+    """A dump without its timestep (a base re-dumped later must hold the same frozen grains)."""
+    lines = data.split(b"\n", 2)
+    return lines[2] if len(lines) > 2 else data
+
+
 def gather(run: str, earlier: list[str], runs: Path) -> tuple[dict, dict]:
-    """(meta files, dumps) by name; dumps as bytes, each checked identical across its copies."""
-    scene, tier, _ = run.rsplit("-", 2)
+    """(meta files, dumps) by name; each sample complete and identical across its copies, each other dump's
+    copies holding the same grains (the newest kept), every earlier key found and of the same run (scene name
+    and grain count)."""
+    scene, tier, key_now = run.rsplit("-", 2)
     meta, dumps, seen = {}, {}, {}
 
     def add(name, data, where):
-        # a sample is written once; the base is re-dumped (same frozen grains, a later timestep) when sampling
-        # restarts, so only the newest base (the run directory's, else the newest checkpoint's) is kept
-        if name.startswith("sample_") and name in dumps and dumps[name] != data:
-            sys.exit(f"{name}: {where} differs from {seen[name]}; not packing")
-        dumps.setdefault(name, data)
-        seen.setdefault(name, where)
+        if not _complete(data):
+            print(f"{name} in {where}: incomplete, skipped")
+            return
+        if name in dumps:
+            same = dumps[name] == data if name.startswith("sample_") else _body(dumps[name]) == _body(data)
+            if not same:
+                sys.exit(f"{name}: {where} differs from {seen[name]}; not packing")
+            return
+        dumps[name], seen[name] = data, where  # the first met is the newest: run directory, then newest commit
 
     d = runs / run
     if d.is_dir():
         meta = {m: (d / m).read_bytes() for m in META}
         for p in sorted((d / "dumps").glob("*.txt")):
             add(p.name, p.read_bytes(), str(d))
-    for key in [run.rsplit("-", 1)[1], *earlier]:
+    n_atoms = None
+    for key in [key_now, *earlier]:
+        found = False
         for commit, blob in _versions(f"{scene}-{tier}-{key}"):
+            found = True
             with tarfile.open(fileobj=io.BytesIO(blob), mode="r:xz") as tar:
-                for m in tar.getmembers():
-                    data = tar.extractfile(m).read() if m.isfile() else None
-                    if data is None:
-                        continue
-                    if m.name.startswith("dumps/") and m.name.endswith(".txt"):
-                        add(m.name[len("dumps/"):], data, f"{commit}:{key}")
-                    elif m.name in META and key == run.rsplit("-", 1)[1]:
-                        meta.setdefault(m.name, data)
+                files = {m.name: tar.extractfile(m).read() for m in tar.getmembers() if m.isfile()}
+            if key == key_now:
+                for m in META:
+                    meta.setdefault(m, files.get(m))
+            st = json.loads(files["state.json"])
+            n_atoms = n_atoms or json.loads(meta["state.json"])["n_atoms"]
+            if json.loads(files["scene.json"])["name"] != scene or st["n_atoms"] != n_atoms:
+                sys.exit(f"{commit}:{key}: another run (scene {json.loads(files['scene.json'])['name']}, "
+                         f"{st['n_atoms']} grains against {n_atoms}); not packing")
+            for name, data in files.items():
+                if name.startswith("dumps/") and name.endswith(".txt"):
+                    add(name[len("dumps/"):], data, f"{commit}:{key}")
+        if not found and not (key == key_now and d.is_dir()):
+            sys.exit(f"no committed checkpoint data/inflight/{scene}-{tier}-{key}.tar.xz; not packing")
     return meta, dumps
 
 
@@ -75,6 +105,12 @@ def main() -> None:
     meta, dumps = gather(a.run, a.earlier, a.runs)
     if set(meta) != set(META):
         sys.exit(f"{a.run}: no scene, state and provenance found (run directory or checkpoint)")
+    samples = sorted(int(n[len("sample_"):-len(".txt")]) for n in dumps if n.startswith("sample_"))
+    if not samples:
+        sys.exit(f"{a.run}: no sample dumps found")
+    steps = [int(dumps[f"sample_{i:03d}.txt"].split(b"\n", 2)[1]) for i in samples]
+    if steps != sorted(set(steps)):
+        sys.exit(f"{a.run}: the samples' timesteps do not rise with their numbers: not one run")
     out = REPO / "data" / "setaside" / f"{a.run}.tar.xz"
     out.parent.mkdir(exist_ok=True)
     buf = io.BytesIO()
@@ -86,10 +122,6 @@ def main() -> None:
     tmp = out.with_suffix(".tmp")
     tmp.write_bytes(buf.getvalue())
     tmp.replace(out)
-    samples = sorted(int(n[len("sample_"):-len(".txt")]) for n in dumps if n.startswith("sample_"))
-    steps = [int(dumps[f"sample_{i:03d}.txt"].split(b"\n", 2)[1]) for i in samples]
-    if steps != sorted(set(steps)):
-        sys.exit(f"{a.run}: the samples' timesteps do not rise with their numbers: not one run")
     print(f"{out.relative_to(REPO)}: {len(samples)} samples ({samples[0]}-{samples[-1]}, missing "
           f"{sorted(set(range(samples[-1] + 1)) - set(samples)) or 'none'}), sha256 "
           f"{hashlib.sha256(buf.getvalue()).hexdigest()}, {len(buf.getvalue()) / 1e6:.1f} MB")

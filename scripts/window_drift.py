@@ -6,14 +6,18 @@ RUN is a run directory, or its dumps packed as in data/setaside/<run>.tar.xz.  T
 of RUN from sample FIRST on (a resampled run's set-aside samples included) and compares its first and last 10
 samples: mean velocity, large-grain centre of mass, and phi^s by the certificate's ``steadiness.agreement``.  It
 then gives the RMS distance of each window's mean profile, and of OTHER_RUN's window, from Table 1's cubic models
-of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta25.nc``).
-Session 16 ran it on the R = 3, phibar = 0.5 pair (the table in data/README.md), from the repository alone, with
-FIRST = 14 and 24 for the large-on-top start and 6 for the small-on-top one (FIRST must begin a gapless run of
-samples; the packs lack large-on-top 7-13 and small-on-top 5):
+of R = 3 and 6 on the archived series' grid (``data/deep/profiles_R<R>_theta<theta>.nc``, which it needs).  A
+window's profile here is the mean of its samples' phi^s, not the archive's ratio of time-averaged volume fractions
+(``coarse.time_average``), so these RMS values are close to, not equal to, the ledger's (the R = 3 pair's series:
+0.1476 in the ledger, 0.148 for each start here).
+Session 16 ran it on the R = 3, phibar = 0.5 pair and the R = 6 small-on-top start (the table in data/README.md),
+from the repository alone (FIRST must begin a gapless run of samples; the packs lack R = 3 large-on-top 7-13 and
+small-on-top 5):
 
-    python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25_largetop-deep-390515d92315488a.tar.xz 24 \
-        data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz
+    python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25_largetop-deep-390515d92315488a.tar.xz 14 \
+        data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz      (and FIRST 24)
     python scripts/window_drift.py data/setaside/chute_R3_phi0.5_th25-deep-042a757fccbcf8d4.tar.xz 6
+    python scripts/window_drift.py data/setaside/chute_R6_phi0.5_th25-deep-507f038c6710dd86.tar.xz 0    (and 14)
 """
 
 import sys
@@ -27,6 +31,8 @@ import xarray as xr
 from bidiseg import fitting, model, paper, steadiness
 from bidiseg.dem import products
 
+REPO = Path(__file__).resolve().parents[1]
+
 
 def samples_from(run_dir: Path, first: int | None) -> dict:
     """The run's sampled profiles from sample ``first`` on (None: its products' own window)."""
@@ -36,7 +42,7 @@ def samples_from(run_dir: Path, first: int | None) -> dict:
 
     def run_info(rd):
         sc, st, x = orig(rd)
-        return sc, dict(st, sample_window=dict(st["sample_window"], first=first)), x
+        return sc, dict(st, sample_window=dict(st.get("sample_window") or {}, first=first)), x
 
     products.run_info = run_info
     try:
@@ -65,6 +71,8 @@ def report(run_dir: Path, first: int, other: Path | None) -> None:
     p = samples_from(run_dir, first)
     phi, t, u, zc = (np.array([pr.phi_s for pr in p["profiles"]]), np.asarray(p["t"]), np.asarray(p["u_mean"]),
                      np.asarray(p["z_com"]))
+    if len(phi) < 20:
+        sys.exit(f"{run_dir.name}: {len(phi)} samples from {first} on; two disjoint windows of 10 need 20")
     a, b = slice(0, 10), slice(len(phi) - 10, len(phi))
     ok = np.all(np.isfinite(phi), axis=0)
     g = steadiness.agreement(phi[a][:, ok], phi[b][:, ok])
@@ -74,7 +82,8 @@ def report(run_dir: Path, first: int, other: Path | None) -> None:
     print(f"phi^s first vs last window: chi {g.chi:.2f}, max {g.max_abs_diff:.4f}, rms {g.rms_diff:.4f}, "
           f"noise {g.noise:.4f}")
     sc = p["scene"]
-    ds = xr.open_dataset(f"data/deep/profiles_R{sc.particles.R:g}_theta25.nc").sel(phibar=[sc.particles.phibar])
+    ds = xr.open_dataset(REPO / "data" / "deep" / f"profiles_R{sc.particles.R:g}_theta{sc.flow.theta:g}.nc").sel(
+        phibar=[sc.particles.phibar])
     curves = {f"R{R} cubic": fitting.model_on(ds, model.flux_from_params("cubic", paper.TABLE1[(R, "cubic")]))[0]
               for R in (3, 6)}
     profiles = {"first window": (np.nanmean(phi[a], 0), p["z"]), "last window": (np.nanmean(phi[b], 0), p["z"])}
