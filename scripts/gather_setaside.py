@@ -22,6 +22,8 @@ import sys
 import tarfile
 from pathlib import Path
 
+from bidiseg.dem.layout import DUMPS, SAMPLE, dump_name
+
 REPO = Path(__file__).resolve().parents[1]
 META = ("scene.json", "state.json", "provenance.json")
 
@@ -62,7 +64,7 @@ def gather(run: str, earlier: list[str], runs: Path) -> tuple[dict, dict]:
             print(f"{name} in {where}: incomplete, skipped")
             return
         if name in dumps:
-            same = dumps[name] == data if name.startswith("sample_") else _body(dumps[name]) == _body(data)
+            same = dumps[name] == data if name.startswith(f"{SAMPLE}_") else _body(dumps[name]) == _body(data)
             if not same:
                 sys.exit(f"{name}: {where} differs from {seen[name]}; not packing")
             return
@@ -71,7 +73,7 @@ def gather(run: str, earlier: list[str], runs: Path) -> tuple[dict, dict]:
     d = runs / run
     if d.is_dir():
         meta = {m: (d / m).read_bytes() for m in META}
-        for p in sorted((d / "dumps").glob("*.txt")):
+        for p in sorted((d / DUMPS).glob("*.txt")):
             add(p.name, p.read_bytes(), str(d))
     n_atoms = None
     for key in [key_now, *earlier]:
@@ -89,8 +91,8 @@ def gather(run: str, earlier: list[str], runs: Path) -> tuple[dict, dict]:
                 sys.exit(f"{commit}:{key}: another run (scene {json.loads(files['scene.json'])['name']}, "
                          f"{st['n_atoms']} grains against {n_atoms}); not packing")
             for name, data in files.items():
-                if name.startswith("dumps/") and name.endswith(".txt"):
-                    add(name[len("dumps/"):], data, f"{commit}:{key}")
+                if name.startswith(f"{DUMPS}/") and name.endswith(".txt"):
+                    add(name[len(DUMPS) + 1:], data, f"{commit}:{key}")
         if not found and not (key == key_now and d.is_dir()):
             sys.exit(f"no committed checkpoint data/inflight/{scene}-{tier}-{key}.tar.xz; not packing")
     return meta, dumps
@@ -105,17 +107,17 @@ def main() -> None:
     meta, dumps = gather(a.run, a.earlier, a.runs)
     if set(meta) != set(META):
         sys.exit(f"{a.run}: no scene, state and provenance found (run directory or checkpoint)")
-    samples = sorted(int(n[len("sample_"):-len(".txt")]) for n in dumps if n.startswith("sample_"))
+    samples = sorted(int(Path(n).stem[len(SAMPLE) + 1:]) for n in dumps if n.startswith(f"{SAMPLE}_"))
     if not samples:
         sys.exit(f"{a.run}: no sample dumps found")
-    steps = [int(dumps[f"sample_{i:03d}.txt"].split(b"\n", 2)[1]) for i in samples]
+    steps = [int(dumps[f"{dump_name(SAMPLE, i)}.txt"].split(b"\n", 2)[1]) for i in samples]
     if steps != sorted(set(steps)):
         sys.exit(f"{a.run}: the samples' timesteps do not rise with their numbers: not one run")
     out = REPO / "data" / "setaside" / f"{a.run}.tar.xz"
     out.parent.mkdir(exist_ok=True)
     buf = io.BytesIO()
     with tarfile.open(fileobj=buf, mode="w:xz") as tar:
-        for name, data in [*sorted(meta.items()), *((f"dumps/{n}", b) for n, b in sorted(dumps.items()))]:
+        for name, data in [*sorted(meta.items()), *((f"{DUMPS}/{n}", b) for n, b in sorted(dumps.items()))]:
             info = tarfile.TarInfo(name)
             info.size = len(data)
             tar.addfile(info, io.BytesIO(data))
