@@ -1,4 +1,5 @@
-"""The wheel carries the shipped archive: installed away from the checkout, data.load and verify work."""
+"""The wheel carries the shipped archive: installed away from the checkout, data.load and verify work.  The sdist
+carries the source, tests, book and archive, but not the repository's working state (data/inflight, data/setaside)."""
 
 import json
 import subprocess
@@ -18,6 +19,28 @@ def wheel(tmp_path_factory):
     from hatchling.builders.wheel import WheelBuilder
 
     return Path(next(WheelBuilder(str(ROOT)).build(directory=str(out), versions=["standard"])))
+
+
+@pytest.fixture(scope="module")
+def sdist(tmp_path_factory):
+    pytest.importorskip("hatchling")
+    out = tmp_path_factory.mktemp("sdist")
+    from hatchling.builders.sdist import SdistBuilder
+
+    return Path(next(SdistBuilder(str(ROOT)).build(directory=str(out), versions=["standard"])))
+
+
+def test_sdist_holds_source_tests_book_and_archive_but_no_working_state(sdist):
+    import tarfile
+
+    with tarfile.open(sdist) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    registered = [line.split()[0] for line in (ROOT / "data" / "registry.txt").read_text().splitlines() if line.strip()]
+    assert registered and all(f"data/{f}" in names for f in registered)
+    for need in ("src/bidiseg/__init__.py", "tests/test_wheel.py", "book/_toc.yml", "noxfile.py", "environment.lock",
+                 "data/README.md"):
+        assert need in names, need
+    assert not any(n.startswith(("data/inflight", "data/setaside")) for n in names)
 
 
 def test_wheel_holds_every_registered_file_and_no_checkpoints(wheel):
@@ -45,3 +68,15 @@ def test_installed_wheel_loads_the_archive_away_from_the_checkout(wheel, tmp_pat
     got = json.loads(res.stdout.strip().splitlines()[-1])
     assert got["file"].startswith(str(site)) and got["root"] == str(site / "bidiseg" / "_archive")
     assert got["from"] == "shipped" and got["n"] >= 9 and got["ok"]
+
+
+def test_a_wheel_built_from_the_sdist_is_the_repositorys(sdist, wheel, tmp_path):
+    import tarfile
+
+    from hatchling.builders.wheel import WheelBuilder
+
+    with tarfile.open(sdist) as tar:
+        tar.extractall(tmp_path, filter="data")
+    (src,) = tmp_path.iterdir()
+    again = Path(next(WheelBuilder(str(src)).build(directory=str(tmp_path / "dist"), versions=["standard"])))
+    assert sorted(zipfile.ZipFile(again).namelist()) == sorted(zipfile.ZipFile(wheel).namelist())
