@@ -255,6 +255,42 @@ def test_simulated_time_is_expected_time_stopped_at_the_steady_state():
     assert graph.simulated_time(sc, 300.0) == pytest.approx(300.0 + sc.outputs.n_samples * sc.outputs.sample_every)
 
 
+def test_archived_throughput_is_grains_times_steps_over_the_recorded_wall_time():
+    from bidiseg.dem import catalogue
+
+    rows = {r["run"].rsplit("-", 1)[0]: r for r in graph.archived_throughput("deep")}
+    # the R = 6 small-on-top start resampled to flow t 4880 (+ 80 of settling: `bidiseg status` says t = 4960)
+    r6 = rows["chute_R6_phi0.5_th25"]
+    assert r6["rate"] == pytest.approx(13155 * 4960 / 0.0008 / 69549.1, rel=1e-6)
+    mini = {r["run"].rsplit("-", 1)[0]: r for r in graph.archived_throughput("mini")}
+    sc = catalogue.chute(6, 0.1, 25, "mini")  # detected steady at 360 on the run's clock, then sampled
+    t = 360.0 + sc.outputs.n_samples * sc.outputs.sample_every
+    assert mini["chute_R6_phi0.1_th25"]["rate"] == pytest.approx(2334 * t / sc.contact.dt / 258.2, rel=1e-6)
+    assert len(mini) == 28 and graph.archived_throughput("paper") == []
+
+
+def test_archived_throughput_leaves_out_a_run_whose_scene_changed(monkeypatch):
+    from dataclasses import replace
+
+    from bidiseg.dem import catalogue
+
+    real = catalogue.catalogue
+    monkeypatch.setattr(catalogue, "catalogue", lambda tier: {
+        k: (replace(v, seed=99) if k == "chute_R6_phi0.1_th25" else v) for k, v in real(tier).items()})
+    names = [r["run"].rsplit("-", 1)[0] for r in graph.archived_throughput("mini")]
+    assert len(names) == 27 and "chute_R6_phi0.1_th25" not in names
+
+
+def test_a_plan_states_its_chutes_at_the_rate_the_archived_ones_ran(tmp_path):
+    items = graph.plan(["fig14"], "mini", root=tmp_path, runs=tmp_path / "runs")  # an empty archive: all missing
+    assert "archived chutes" not in graph.format_plan(items, "mini", root=tmp_path)  # none ran here
+    text = graph.format_plan(items, "mini")
+    line = next(x for x in text.splitlines() if "archived chutes" in x)
+    rate = np.median([r["rate"] for r in graph.archived_throughput("mini")])
+    hours = graph.total_seconds(items) * graph.THROUGHPUT["inclined_plane"] / rate / 3600
+    assert f"~{hours:.1f} core-hours" in line and f"{rate / 1e6:.1f} M atom-steps per wall second" in line
+
+
 def test_every_dataset_has_one_producer_one_version_and_one_schema():
     """One extension point per dataset: a producer (or a derived product), a producer version, and a schema for
     those stored as netCDF; no stray entries in any of them."""

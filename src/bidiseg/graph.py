@@ -26,13 +26,14 @@ from . import data, paper
 from .dem import catalogue, products
 from .dem.scene import Scene
 
-__all__ = ["THROUGHPUT", "DEEP_TIERS", "throughput", "Need", "needs_of", "FIGURES", "SERIES", "DERIVED", "inputs",
-           "scenes_for", "PRODUCER_VERSIONS", "product_key", "simulated_time", "inventory", "estimate_seconds", "Item",
-           "plan", "plan_needs", "total_seconds", "format_plan", "PRODUCERS", "default_analysis", "build",
-           "regenerate_dataset", "archive_finished", "fit_exclusions", "fitting_subset", "store_fits", "fits_path",
-           "read_fits", "load_product", "require_one", "available", "require"]
+__all__ = ["THROUGHPUT", "DEEP_TIERS", "throughput", "Need", "needs_of", "FIGURES", "SERIES", "DERIVED", "inputs", "scenes_for",
+           "PRODUCER_VERSIONS", "product_key", "simulated_time", "archived_throughput", "inventory", "estimate_seconds", "Item",
+           "plan", "plan_needs", "total_seconds", "format_plan", "PRODUCERS", "default_analysis", "build", "regenerate_dataset",
+           "archive_finished", "fit_exclusions", "fitting_subset", "store_fits", "fits_path", "read_fits", "load_product",
+           "require_one", "available", "require"]
 
-#: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow)
+#: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow), alone on a core; the
+#: archived mini chutes ran at a median 2.9 M (1.6-6.3) with two runs sharing two cores (:func:`archived_throughput`)
 #: (Lees–Edwards: 5.5 M over the whole 25k-grain mini run with other runs on the second core, 3.3 M while three
 #: jobs shared the two cores; ~6.5 M alone)
 THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 6.5e6}
@@ -362,6 +363,64 @@ def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
     return expected_time(replace(scene, steady=replace(scene.steady, t_max=flow)))
 
 
+def _per_run(ds, attr: str) -> dict[tuple[float, str | None], object]:
+    """A per-run attribute of a ``profiles`` series by (phibar, initial condition): a list aligned with phibar, or
+    (``scene``) a dict keyed by phibar, each entry one value (one start) or a dict by initial condition."""
+    raw = json.loads(ds.attrs[attr])
+    per_pb = [raw[f"{float(pb):g}"] for pb in ds.phibar.values] if isinstance(raw, dict) else raw
+    return {(float(pb), ic): x for pb, v in zip(ds.phibar.values, per_pb)
+            for ic, x in (v.items() if isinstance(v, dict) else [(None, v)])}
+
+
+def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
+    """What each archived chute of a tier ran at where it was made: grains x steps simulated over its wall time.
+
+    The steps are the run's settling and flow to its last sample: the series' ``t_sample`` where it stores one
+    (a resampled run samples past its detection), else :func:`simulated_time` from ``steady_detected_at``.  The
+    wall time is the worker's own record, so the rate is what the run got with whatever shared its cores (the
+    queues here run two at once on two cores), unlike :data:`THROUGHPUT`, measured alone on one core.  A run
+    whose scene the catalogue no longer holds under the archived key is left out (its steps are not known).
+
+    Parameters
+    ----------
+    tier : str
+        The tier.
+    root : Path, optional
+        The archive (default :func:`bidiseg.data.archive_root`).
+
+    Returns
+    -------
+    list of dict
+        Per run: ``run`` (name-key), ``n_atoms``, ``wall`` (s), ``atom_steps`` and ``rate`` (atom-steps per wall
+        second), in the archive's order.
+    """
+    from .data.store import Registry
+
+    root = Path(root or data.archive_root())
+    cat = catalogue.catalogue(tier) if tier in catalogue.TIERS else {}
+    rows = []
+    for e in Registry(root).entries():
+        if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
+            continue
+        ds = data.load("profiles", source="shipped", root=root, **e["selectors"])
+        keys, walls, atoms, steady = (_per_run(ds, a) for a in ("scene", "wall_seconds", "n_atoms",
+                                                                "steady_detected_at"))
+        for (pb, ic), run in keys.items():
+            name, key = run.rsplit("-", 1)
+            sc = cat.get(name)
+            if sc is None or sc.key() != key or not walls.get((pb, ic)):
+                continue
+            if "t_sample" in ds and ic is not None:
+                t = float(np.nanmax(ds.t_sample.sel(phibar=pb, initial_condition=ic).values))
+                t += getattr(sc.flow, "settle_time", 0.0)
+            else:
+                t = simulated_time(sc, steady[pb, ic])
+            work = float(atoms[pb, ic]) * t / sc.contact.dt
+            rows.append({"run": run, "n_atoms": int(atoms[pb, ic]), "wall": float(walls[pb, ic]),
+                         "atom_steps": work, "rate": work / float(walls[pb, ic])})
+    return rows
+
+
 def inventory(tier: str, root: Path | None = None) -> list[dict]:
     """What the archive holds for each page with data (the first page's table).
 
@@ -532,9 +591,10 @@ def total_seconds(items: list[Item]) -> float:
     return sum({name: t for it in items for name, t in it.scene_seconds.items()}.values())
 
 
-def format_plan(items: list[Item], tier: str) -> str:
+def format_plan(items: list[Item], tier: str, root: Path | None = None) -> str:
     """A plan as ``bidiseg plan`` prints it: one line per product (present, or missing with its scenes and
-    core-hours), then the total.
+    core-hours), then the total, and the chutes' total again at the rate this tier's archived chutes ran at
+    (:func:`archived_throughput`: on a machine whose runs share its cores, 2-3x the one-core estimate).
 
     Parameters
     ----------
@@ -542,6 +602,8 @@ def format_plan(items: list[Item], tier: str) -> str:
         A plan (:func:`plan`).
     tier : str
         Its tier (for the labels and the throughput quoted).
+    root : Path, optional
+        The archive whose runs give the measured rate (default :func:`bidiseg.data.archive_root`).
 
     Returns
     -------
@@ -558,7 +620,15 @@ def format_plan(items: list[Item], tier: str) -> str:
             lines += [f"             {sc.name}" for sc in it.scenes_missing]
     total = total_seconds(items)
     rate = catalogue.DEEP_THROUGHPUT if tier in DEEP_TIERS else THROUGHPUT["inclined_plane"]
-    lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {rate / 1e6:.0f} M atom-steps/s (measured, one core)")
+    lines.append(f"  total to run: ~{total / 3600:.1f} core-hours at {rate / 1e6:g} M atom-steps/s (measured, one core)")
+    chutes = {sc.name: (it.scene_seconds[sc.name], sc) for it in items for sc in it.scenes_missing
+              if sc.flow.kind == "inclined_plane"}
+    ran = [r["rate"] for r in archived_throughput(tier, root)] if chutes else []
+    if ran:
+        work = sum(s * throughput(sc) for s, sc in chutes.values())
+        lines.append(f"  the chutes among them: ~{work / np.median(ran) / 3600:.1f} core-hours at the median rate of "
+                     f"this tier's {len(ran)} archived chutes as they ran ({np.median(ran) / 1e6:.1f} M atom-steps per "
+                     f"wall second, {min(ran) / 1e6:.1f}-{max(ran) / 1e6:.1f}; archived_throughput)")
     return "\n".join(lines)
 
 
