@@ -84,6 +84,9 @@ def test_the_velocity_test_bounds_the_drift_not_its_significance():
     flat = 20 + 0.3 * rng.standard_normal(10)
     assert steadiness.drift_test(t, flat, precise)["steady"] and not steadiness.drift_test(t, flat, noisy)["steady"]
     assert not steadiness.drift_test(t, flat + 0.01 * t, precise)["steady"]
+    # no velocities stored (all NaN): the centre of mass decides; one sample's velocity unknown: not steady
+    assert steadiness.drift_test(t, flat, np.full(10, np.nan))["steady"]
+    assert not steadiness.drift_test(t, flat, np.where(np.arange(10) == 4, np.nan, precise))["steady"]
 
 
 def test_certificate_needs_two_starts_that_agree():

@@ -171,6 +171,11 @@ def test_the_series_gate_reads_the_certificate(tmp_path):
     assert steadiness.series_gate(good, PHIBAR) == (True, "steady: certified from both starts")
     ok, reason = steadiness.series_gate(bad, PHIBAR)
     assert not ok and "large_on_top failed" in reason
+    # a certificate that could not be made (products.two_sided_series records why) is refused with its reason
+    made = json.loads(good.attrs["steady_certificate"])
+    made[f"{PHIBAR:g}"] = {"initial_conditions": ["small_on_top"], "certified": False, "reason": "too few samples"}
+    assert steadiness.series_gate(good.assign_attrs(steady_certificate=json.dumps(made)), PHIBAR) == (
+        False, "not certified steady: too few samples")
 
 
 def test_a_disagreeing_pair_records_what_sampling_it_on_needs(tmp_path, monkeypatch, capsys):
@@ -301,6 +306,32 @@ def test_the_second_start_replaces_its_archived_first_start_even_when_they_disag
     ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
     cert = _cert(ds)
     assert cert["initial_conditions"] == ["large_on_top", "small_on_top"] and not cert["certified"]
+
+
+def test_a_second_start_whose_archived_partner_has_no_run_directory_is_refused_not_dropped(tmp_path):
+    """The R = 6 case: a first start archived while its partner ran, its run directory since gone (it lives on in
+    data/inflight).  Archiving the partner alone would assemble one start, fail the gate as one initial condition
+    and keep the archived start, dropping the new one: refused before anything is stored, naming the remedy; with
+    the first start's directory back, the pair is assembled and judged."""
+    import shutil
+
+    from bidiseg import data, graph
+
+    runs, root = tmp_path / "runs", tmp_path / "archive"
+    root.mkdir()
+    first = _fake_run(runs, "small_on_top", seed=1)
+    graph.archive_finished("deep", runs, root)
+    shutil.move(first, tmp_path / "away")
+    _fake_run(runs, "large_on_top", seed=2)
+    before = {f: f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()}
+    with pytest.raises(ValueError, match=r"phibar 0.5: the archived small_on_top start .*bidiseg checkpoint restore"):
+        graph.archive_finished("deep", runs, root)
+    assert {f: f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()} == before  # nothing stored
+    shutil.move(tmp_path / "away", first)
+    log = graph.archive_finished("deep", runs, root)
+    assert any("phibar 0.5: replaced" in line for line in log), log
+    ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
+    assert _cert(ds)["initial_conditions"] == ["large_on_top", "small_on_top"]
 
 
 def test_a_new_run_extends_an_archived_one_only_as_the_same_run_or_its_continuation():

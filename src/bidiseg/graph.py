@@ -770,8 +770,9 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     A series is merged into the one archived (:func:`bidiseg.dem.products.merge_series`): a new run replaces an
     archived one only when it passes the steady gate (:func:`bidiseg.steadiness.series_gate`; the cgscan of the
     same runs follows the profiles' decision), or when it carries the archived runs further (a second start, or a
-    pair sampled on: :func:`bidiseg.dem.products.extends`).  When anything was
-    stored, the tier's fits are refitted (:func:`store_fits`).
+    pair sampled on: :func:`bidiseg.dem.products.extends`).  A new start whose archived partner is not a finished
+    run under ``runs`` is refused before anything is stored (:func:`_check_partners`: it would be assembled alone
+    and dropped).  When anything was stored, the tier's fits are refitted (:func:`store_fits`).
 
     Parameters
     ----------
@@ -787,12 +788,18 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     list of str
         One line per product stored: its runs and phibar, and complete or the runs it lacks (phibar and start),
         with the merge's decisions.
+
+    Raises
+    ------
+    ValueError
+        If a new start's archived partner is not a finished run under ``runs`` (nothing is stored).
     """
     from .dem.run import run_dir, state
 
     root = Path(root or data.archive_root())
     log = []
     needs = {n for f in FIGURES.values() for n in f}
+    _check_partners(needs, tier, runs, root)
     replaced: dict[tuple[float, float], set[float]] = {}  # (R, theta) -> phibar taken from new runs (profiles decide)
     for need in sorted(needs, key=lambda n: (SERIES.index(n.dataset) if n.dataset in SERIES else -1, n.dataset,
                                               n.selectors)):
@@ -832,6 +839,46 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     if log:
         store_fits(tier, root)
     return log
+
+
+def _check_partners(needs, tier: str, runs: Path, root: Path) -> None:
+    """Refuse, before anything is stored, a new start whose archived partner is not a finished run under ``runs``.
+
+    A series is assembled from the finished run directories alone, and merged per phibar: a phibar whose archived
+    start (say small-on-top, archived while its partner ran) has no run directory here would be assembled from the
+    new start alone, fail the steady gate as one initial condition only, and the archived start would be kept
+    while the new one was dropped.  Restoring the partner from its checkpoint (``bidiseg checkpoint restore``;
+    a finished start that may yet be sampled on is kept in data/inflight, ``dem.checkpoint.continuable``) lets the
+    pair be assembled and judged.
+
+    Raises
+    ------
+    ValueError
+        Naming each phibar, its archived start and what to run.
+    """
+    from .dem.run import state
+
+    absent = []
+    for need in sorted((n for n in needs if n.dataset == "profiles"), key=lambda n: n.selectors):
+        try:
+            scenes = scenes_for(need, tier)
+        except KeyError:
+            continue
+        rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
+        if not done or not (root / rel).exists():
+            continue
+        old = products._per_run(data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel))
+        for pb in sorted({sc.particles.phibar for sc in done}):
+            archived = old.get(f"{pb:g}", {}).get("scene")
+            new_ics = {sc.flow.initial_condition for sc in done if abs(sc.particles.phibar - pb) < 1e-9}
+            if isinstance(archived, dict):
+                absent += [f"{rel} phibar {pb:g}: the archived {ic} start {name}" for ic, name in archived.items()
+                           if name and ic not in new_ics]
+    if absent:
+        raise ValueError("archive: " + "; ".join(absent) + f" is not a finished run under {runs}, so its new "
+                         f"partner would be archived alone and dropped; restore it (bidiseg checkpoint restore --runs "
+                         f"{runs}) and archive again")
 
 
 def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: dict) -> tuple[object, list[str]]:

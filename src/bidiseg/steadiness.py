@@ -262,15 +262,17 @@ def held_by(window: dict, n: int) -> dict[str, str]:
 
 def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = None) -> dict:
     """The part of :func:`rate_test` made without profiles: the large grains' centre of mass inside its 99 %
-    interval of zero drift and (given ``u_mean`` with no NaN) :func:`velocity_drift`.  The worker applies it to its
-    last samples to decide whether to stop (:class:`bidiseg.dem.scene.Steady` ``resample``).
+    interval of zero drift and (given ``u_mean``) :func:`velocity_drift`.  The worker applies it to its last samples
+    to decide whether to stop (:class:`bidiseg.dem.scene.Steady` ``resample``).
 
     Parameters
     ----------
     t, z_com : ndarray
         Sample times and large-grain centre-of-mass heights.
     u_mean : ndarray, optional
-        The samples' mean down-slope velocities.
+        The samples' mean down-slope velocities.  All NaN counts as not stored (dumps without velocities); some NaN
+        fails the test, since the velocity of those samples is not known (it was once skipped, so a window with
+        one bad sample passed on its centre of mass alone).
 
     Returns
     -------
@@ -281,9 +283,12 @@ def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = Non
     drift, noise, crit = com_drift(t, z_com)
     ok = _com_level(drift, noise, crit)
     u_drift = u_noise = float("nan")
-    if u_mean is not None and np.all(np.isfinite(u := np.asarray(u_mean, float))):
-        u_drift, u_noise, u_ok = velocity_drift(t, u)
-        ok = ok and u_ok
+    if u_mean is not None and np.any(finite := np.isfinite(u := np.asarray(u_mean, float))):
+        if finite.all():
+            u_drift, u_noise, u_ok = velocity_drift(t, u)
+            ok = ok and u_ok
+        else:
+            ok = False
     return {"com_drift": drift, "com_noise": noise, "u_drift": u_drift, "u_noise": u_noise, "steady": bool(ok)}
 
 
@@ -302,7 +307,8 @@ def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: floa
     k : float
         Standard errors that count as within the noise.
     u_mean : ndarray, optional
-        Each sample's mass-weighted mean down-slope velocity (at ``t_com``); all NaN counts as not stored.
+        Each sample's mass-weighted mean down-slope velocity (at ``t_com``); all NaN counts as not stored,
+        some NaN fails (:func:`drift_test`).
 
     Returns
     -------
@@ -388,10 +394,13 @@ def series_gate(ds, phibar: float) -> tuple[bool, str]:
             return False, "no steady certificate for this phibar"
         if cert["certified"]:
             return True, "steady: certified from both starts"
-        return False, "not certified steady: " + cert.get("reason", (
+        if "reason" in cert:  # a certificate that could not be made (products.two_sided_series) says why
+            return False, "not certified steady: " + cert["reason"]
+        return False, "not certified steady: " + (
             f"starts {cert['initial_conditions']}, rate tests "
-            + ", ".join(f"{ic} {'passed' if rt['steady'] else 'failed'}" for ic, rt in cert["rate_tests"].items())
-            + (f", chi = {cert['chi']:.1f} between them" if "chi" in cert else "")))
+            + ", ".join(f"{ic} {'passed' if rt['steady'] else 'failed'}"
+                        for ic, rt in cert.get("rate_tests", {}).items())
+            + (f", chi = {cert['chi']:.1f} between them" if "chi" in cert else ""))
     s = ds.phi_s_samples.sel(phibar=phibar).values
     keep = np.any(np.isfinite(s), axis=1)
     if keep.sum() < 4:
