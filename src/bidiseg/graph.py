@@ -363,7 +363,7 @@ def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
     return expected_time(replace(scene, steady=replace(scene.steady, t_max=flow)))
 
 
-def _per_run(ds, attr: str) -> dict[tuple[float, str | None], object]:
+def _per_start(ds, attr: str) -> dict[tuple[float, str | None], object]:
     """A per-run attribute of a ``profiles`` series by (phibar, initial condition): a list aligned with phibar, or
     (``scene``) a dict keyed by phibar, each entry one value (one start) or a dict by initial condition."""
     raw = json.loads(ds.attrs[attr])
@@ -403,8 +403,8 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
         if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
             continue
         ds = data.load("profiles", source="shipped", root=root, **e["selectors"])
-        keys, walls, atoms, steady = (_per_run(ds, a) for a in ("scene", "wall_seconds", "n_atoms",
-                                                                "steady_detected_at"))
+        keys, walls, atoms, steady = (_per_start(ds, a) for a in ("scene", "wall_seconds", "n_atoms",
+                                                                  "steady_detected_at"))
         for (pb, ic), run in keys.items():
             name, key = run.rsplit("-", 1)
             sc = cat.get(name)
@@ -821,7 +821,7 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
             continue
         dirs = [run_dir(sc, runs) for sc in done]
         ds = products.series(dirs) if need.dataset == "profiles" else products.cgscan(dirs)
-        rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        rel = _series_file(need, tier)
         ds, merged = _merge_archived(need, ds, rel, root, tier, replaced)
         have = [float(pb) for pb in ds.phibar.values]
         held = products.runs_in(ds)
@@ -839,6 +839,11 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     if log:
         store_fits(tier, root)
     return log
+
+
+def _series_file(need: Need, tier: str) -> str:
+    """The archive path of a series product (profiles, cgscan) of a tier."""
+    return f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
 
 
 def _check_partners(needs, tier: str, runs: Path, root: Path) -> None:
@@ -864,7 +869,7 @@ def _check_partners(needs, tier: str, runs: Path, root: Path) -> None:
             scenes = scenes_for(need, tier)
         except KeyError:
             continue
-        rel = f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
+        rel = _series_file(need, tier)
         done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
         if not done or not (root / rel).exists():
             continue
