@@ -266,7 +266,27 @@ def test_archived_throughput_is_grains_times_steps_over_the_recorded_wall_time()
     sc = catalogue.chute(6, 0.1, 25, "mini")  # detected steady at 360 on the run's clock, then sampled
     t = 360.0 + sc.outputs.n_samples * sc.outputs.sample_every
     assert mini["chute_R6_phi0.1_th25"]["rate"] == pytest.approx(2334 * t / sc.contact.dt / 258.2, rel=1e-6)
-    assert len(mini) == 28 and graph.archived_throughput("paper") == []
+    assert len(mini) >= 28 and all(r["rate"] > 0 for r in mini.values())
+
+
+def test_archived_throughput_reads_this_archive_and_skips_what_a_series_does_not_hold(tmp_path, monkeypatch):
+    """A start a two-sided series does not hold (null), a series without wall times: left out, not a crash; the
+    archive's own files are read even when BIDISEG_SOURCE points the data layer at the paper's record."""
+    from bidiseg import data
+
+    ds = data.load("profiles", source="shipped", tier="deep", R=6, theta=25)
+    key = json.loads(ds.attrs["scene"])["0.5"]["small_on_top"]
+    ds.attrs["scene"] = json.dumps({"0.5": {"small_on_top": key, "large_on_top": None}})
+    ds.attrs["wall_seconds"] = json.dumps([{"small_on_top": 69549.1, "large_on_top": None}])
+    data.save(ds, "profiles", "deep/profiles_R6_theta25.nc", {"R": 6, "theta": 25, "tier": "deep"}, tmp_path)
+    bare = ds.copy()
+    del bare.attrs["wall_seconds"]
+    data.save(bare, "profiles", "deep/profiles_R6_theta27.nc", {"R": 6, "theta": 27, "tier": "deep"}, tmp_path)
+    monkeypatch.setenv("BIDISEG_SOURCE", "cache")
+    rows = graph.archived_throughput("deep", tmp_path)
+    assert [r["run"] for r in rows] == [key]
+    assert rows[0]["rate"] == pytest.approx(13155 * 4960 / 0.0008 / 69549.1, rel=1e-6)
+    assert graph.archived_throughput("deep", tmp_path / "none") == []  # no archive: nothing measured
 
 
 def test_archived_throughput_leaves_out_a_run_whose_scene_changed(monkeypatch):

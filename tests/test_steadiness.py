@@ -86,7 +86,8 @@ def test_the_velocity_test_bounds_the_drift_not_its_significance():
     assert not steadiness.drift_test(t, flat + 0.01 * t, precise)["steady"]
     # no velocities stored (all NaN): the centre of mass decides; one sample's velocity unknown: not steady
     assert steadiness.drift_test(t, flat, np.full(10, np.nan))["steady"]
-    assert not steadiness.drift_test(t, flat, np.where(np.arange(10) == 4, np.nan, precise))["steady"]
+    gap = steadiness.drift_test(t, flat, np.where(np.arange(10) == 4, np.nan, precise))
+    assert not gap["steady"] and steadiness.held_by(gap, 10) == {"velocity": "unknown at 1 of 10 samples"}
 
 
 def test_certificate_needs_two_starts_that_agree():

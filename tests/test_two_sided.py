@@ -308,30 +308,43 @@ def test_the_second_start_replaces_its_archived_first_start_even_when_they_disag
     assert cert["initial_conditions"] == ["large_on_top", "small_on_top"] and not cert["certified"]
 
 
-def test_a_second_start_whose_archived_partner_has_no_run_directory_is_refused_not_dropped(tmp_path):
+def test_a_second_start_whose_archived_partner_is_absent_is_not_archived_alone(tmp_path, monkeypatch):
     """The R = 6 case: a first start archived while its partner ran, its run directory since gone (it lives on in
     data/inflight).  Archiving the partner alone would assemble one start, fail the gate as one initial condition
-    and keep the archived start, dropping the new one: refused before anything is stored, naming the remedy; with
-    the first start's directory back, the pair is assembled and judged."""
+    and keep the archived start, dropping the new one: the series is not stored, and the log says why and what to
+    do by where the first start is (a checkpoint, running, nowhere); with its directory back, the pair is judged."""
     import shutil
 
     from bidiseg import data, graph
 
-    runs, root = tmp_path / "runs", tmp_path / "archive"
+    runs, root, inflight = tmp_path / "runs", tmp_path / "archive", tmp_path / "inflight"
     root.mkdir()
+    inflight.mkdir()
+    monkeypatch.setenv("BIDISEG_INFLIGHT", str(inflight))
     first = _fake_run(runs, "small_on_top", seed=1)
     graph.archive_finished("deep", runs, root)
+    series = root / "deep" / "profiles_R3_theta25.nc"
+    archived = series.read_bytes()
     shutil.move(first, tmp_path / "away")
     _fake_run(runs, "large_on_top", seed=2)
-    before = {f: f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()}
-    with pytest.raises(ValueError, match=r"phibar 0.5: the archived small_on_top start .*bidiseg checkpoint restore"):
-        graph.archive_finished("deep", runs, root)
-    assert {f: f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file()} == before  # nothing stored
+    log = graph.archive_finished("deep", runs, root)
+    assert log[0].startswith("NOT archived deep R = 3, theta = 25 (profiles, cgscan): phibar 0.5: the archived "
+                             "small_on_top start") and "no run directory and no checkpoint" in log[0], log
+    assert series.read_bytes() == archived  # the archived start kept, nothing assembled from the new one alone
+    (inflight / "MANIFEST.json").write_text(json.dumps({first.name: {"stage": "done"}}))
+    assert "bidiseg checkpoint restore" in graph.archive_finished("deep", runs, root)[0]
+    first.mkdir()
+    (first / "state.json").write_text(json.dumps({"stage": "sample"}))
+    assert "still running (sample)" in graph.archive_finished("deep", runs, root)[0]
+    shutil.rmtree(first)
     shutil.move(tmp_path / "away", first)
     log = graph.archive_finished("deep", runs, root)
-    assert any("phibar 0.5: replaced" in line for line in log), log
+    assert not any(line.startswith("NOT") for line in log) and any("phibar 0.5: replaced" in ln for ln in log), log
     ds = data.load("profiles", source="shipped", root=root, tier="deep", R=3, theta=25)
     assert _cert(ds)["initial_conditions"] == ["large_on_top", "small_on_top"]
+    # an archived pair one of whose directories is gone: the other is the archived run itself, nothing new to judge
+    shutil.move(first, tmp_path / "away")
+    assert not any(line.startswith("NOT") for line in graph.archive_finished("deep", runs, root))
 
 
 def test_a_new_run_extends_an_archived_one_only_as_the_same_run_or_its_continuation():

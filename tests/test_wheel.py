@@ -75,8 +75,10 @@ def test_a_wheel_built_from_the_sdist_is_the_repositorys(sdist, wheel, tmp_path)
 
     from hatchling.builders.wheel import WheelBuilder
 
-    with tarfile.open(sdist) as tar:
-        tar.extractall(tmp_path, filter="data")
+    with tarfile.open(sdist) as tar:  # the "data" filter where this Python has it (3.11.4+)
+        tar.extractall(tmp_path, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     (src,) = tmp_path.iterdir()
     again = Path(next(WheelBuilder(str(src)).build(directory=str(tmp_path / "dist"), versions=["standard"])))
-    assert sorted(zipfile.ZipFile(again).namelist()) == sorted(zipfile.ZipFile(wheel).namelist())
+    a, b = zipfile.ZipFile(again), zipfile.ZipFile(wheel)
+    assert sorted(a.namelist()) == sorted(b.namelist())
+    assert all(a.read(n) == b.read(n) for n in a.namelist())  # the same files, byte for byte

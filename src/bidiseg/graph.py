@@ -32,8 +32,8 @@ __all__ = ["THROUGHPUT", "DEEP_TIERS", "throughput", "Need", "needs_of", "FIGURE
            "archive_finished", "fit_exclusions", "fitting_subset", "store_fits", "fits_path", "read_fits", "load_product",
            "require_one", "available", "require"]
 
-#: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow), alone on a core; the
-#: archived mini chutes ran at a median 2.9 M (1.6-6.3) with two runs sharing two cores (:func:`archived_throughput`)
+#: measured single-core throughput, atom-steps per second (docs: 7-10 M for dense chute flow), alone on a core; what
+#: the archived runs got with two sharing the two cores is :func:`archived_throughput` (``bidiseg plan`` prints both)
 #: (Lees–Edwards: 5.5 M over the whole 25k-grain mini run with other runs on the second core, 3.3 M while three
 #: jobs shared the two cores; ~6.5 M alone)
 THROUGHPUT = {"inclined_plane": 7.0e6, "simple_shear": 6.5e6}
@@ -364,12 +364,25 @@ def simulated_time(scene: Scene, steady_at: float | None = None) -> float:
 
 
 def _per_start(ds, attr: str) -> dict[tuple[float, str | None], object]:
-    """A per-run attribute of a ``profiles`` series by (phibar, initial condition): a list aligned with phibar, or
-    (``scene``) a dict keyed by phibar, each entry one value (one start) or a dict by initial condition."""
-    raw = json.loads(ds.attrs[attr])
-    per_pb = [raw[f"{float(pb):g}"] for pb in ds.phibar.values] if isinstance(raw, dict) else raw
-    return {(float(pb), ic): x for pb, v in zip(ds.phibar.values, per_pb)
-            for ic, x in (v.items() if isinstance(v, dict) else [(None, v)])}
+    """A per-run attribute of a series (:func:`bidiseg.dem.products._per_run`) by (phibar, initial condition); the
+    initial condition is None in a one-sided series.  An attribute the series lacks gives None."""
+    out = {}
+    for lab, run in products._per_run(ds).items():
+        v = run.get(attr)
+        for ic, x in (v.items() if isinstance(v, dict) else [(None, v)]):
+            out[float(lab), ic] = x
+    return out
+
+
+def _last_sample(ds, phibar: float, ic: str | None) -> float:
+    """The flow time of a run's last sample in a series (``t_sample``), NaN where it stores none."""
+    if "t_sample" not in ds.data_vars:
+        return float("nan")
+    t = ds.t_sample.sel(phibar=phibar)
+    if "initial_condition" in t.dims:
+        t = t.sel(initial_condition=ic)
+    t = np.asarray(t.values, float)
+    return float(np.nanmax(t)) if np.isfinite(t).any() else float("nan")
 
 
 def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
@@ -378,8 +391,10 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
     The steps are the run's settling and flow to its last sample: the series' ``t_sample`` where it stores one
     (a resampled run samples past its detection), else :func:`simulated_time` from ``steady_detected_at``.  The
     wall time is the worker's own record, so the rate is what the run got with whatever shared its cores (the
-    queues here run two at once on two cores), unlike :data:`THROUGHPUT`, measured alone on one core.  A run
-    whose scene the catalogue no longer holds under the archived key is left out (its steps are not known).
+    queues here run two at once on two cores), unlike :data:`THROUGHPUT`, measured alone on one core.  Read from
+    the archive's own files, whatever ``BIDISEG_SOURCE`` says.  Left out: a start the series does not hold (null),
+    a run without its wall time or grain count, and a run whose scene the catalogue no longer holds under the
+    archived key (its steps are not known).
 
     Parameters
     ----------
@@ -402,22 +417,21 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
     for e in Registry(root).entries():
         if e["dataset"] != "profiles" or e["selectors"].get("tier") != tier:
             continue
-        ds = data.load("profiles", source="shipped", root=root, **e["selectors"])
-        keys, walls, atoms, steady = (_per_start(ds, a) for a in ("scene", "wall_seconds", "n_atoms",
-                                                                  "steady_detected_at"))
-        for (pb, ic), run in keys.items():
+        ds = _archived(root, e["file"])
+        walls, atoms, steady = (_per_start(ds, a) for a in ("wall_seconds", "n_atoms", "steady_detected_at"))
+        for (pb, ic), run in _per_start(ds, "scene").items():
+            wall, n = walls.get((pb, ic)), atoms.get((pb, ic))
+            if not (run and wall and n):
+                continue
             name, key = run.rsplit("-", 1)
             sc = cat.get(name)
-            if sc is None or sc.key() != key or not walls.get((pb, ic)):
+            if sc is None or sc.key() != key:
                 continue
-            if "t_sample" in ds and ic is not None:
-                t = float(np.nanmax(ds.t_sample.sel(phibar=pb, initial_condition=ic).values))
-                t += getattr(sc.flow, "settle_time", 0.0)
-            else:
-                t = simulated_time(sc, steady[pb, ic])
-            work = float(atoms[pb, ic]) * t / sc.contact.dt
-            rows.append({"run": run, "n_atoms": int(atoms[pb, ic]), "wall": float(walls[pb, ic]),
-                         "atom_steps": work, "rate": work / float(walls[pb, ic])})
+            t = _last_sample(ds, pb, ic)
+            t = sc.flow.time_origin() + t if np.isfinite(t) else simulated_time(sc, steady.get((pb, ic)))
+            work = float(n) * t / sc.contact.dt
+            rows.append({"run": run, "n_atoms": int(n), "wall": float(wall), "atom_steps": work,
+                         "rate": work / float(wall)})
     return rows
 
 
@@ -593,8 +607,8 @@ def total_seconds(items: list[Item]) -> float:
 
 def format_plan(items: list[Item], tier: str, root: Path | None = None) -> str:
     """A plan as ``bidiseg plan`` prints it: one line per product (present, or missing with its scenes and
-    core-hours), then the total, and the chutes' total again at the rate this tier's archived chutes ran at
-    (:func:`archived_throughput`: on a machine whose runs share its cores, 2-3x the one-core estimate).
+    core-hours), then the total, and the chutes' total again at the median rate this tier's archived chutes ran at
+    (:func:`archived_throughput`: below the one-core figure on a machine whose runs share its cores).
 
     Parameters
     ----------
@@ -770,9 +784,9 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     A series is merged into the one archived (:func:`bidiseg.dem.products.merge_series`): a new run replaces an
     archived one only when it passes the steady gate (:func:`bidiseg.steadiness.series_gate`; the cgscan of the
     same runs follows the profiles' decision), or when it carries the archived runs further (a second start, or a
-    pair sampled on: :func:`bidiseg.dem.products.extends`).  A new start whose archived partner is not a finished
-    run under ``runs`` is refused before anything is stored (:func:`_check_partners`: it would be assembled alone
-    and dropped).  When anything was stored, the tier's fits are refitted (:func:`store_fits`).
+    pair sampled on: :func:`bidiseg.dem.products.extends`).  A series where a new start's archived partner is not
+    a finished run under ``runs`` is not stored (the new start would be assembled alone and dropped); the log says
+    so first, and what to do.  When anything was stored, the tier's fits are refitted (:func:`store_fits`).
 
     Parameters
     ----------
@@ -787,19 +801,16 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     -------
     list of str
         One line per product stored: its runs and phibar, and complete or the runs it lacks (phibar and start),
-        with the merge's decisions.
-
-    Raises
-    ------
-    ValueError
-        If a new start's archived partner is not a finished run under ``runs`` (nothing is stored).
+        with the merge's decisions; first, each series not stored for a start's absent partner.
     """
     from .dem.run import run_dir, state
 
     root = Path(root or data.archive_root())
     log = []
     needs = {n for f in FIGURES.values() for n in f}
-    _check_partners(needs, tier, runs, root)
+    blocked = _partners_absent(needs, tier, runs, root)
+    log += [f"NOT archived {tier} R = {R:g}, theta = {th:g} (profiles, cgscan): {why}"
+            for (R, th), whys in blocked.items() for why in whys]
     replaced: dict[tuple[float, float], set[float]] = {}  # (R, theta) -> phibar taken from new runs (profiles decide)
     for need in sorted(needs, key=lambda n: (SERIES.index(n.dataset) if n.dataset in SERIES else -1, n.dataset,
                                               n.selectors)):
@@ -810,7 +821,7 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
         except KeyError:
             continue
         done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
-        if not done:
+        if not done or (need.dataset in SERIES and (float(need.sel["R"]), float(need.sel["theta"])) in blocked):
             continue
         missing = sorted(sc.particles.phibar for sc in scenes if sc not in done)
         if need.dataset not in SERIES:
@@ -846,44 +857,63 @@ def _series_file(need: Need, tier: str) -> str:
     return f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
 
 
-def _check_partners(needs, tier: str, runs: Path, root: Path) -> None:
-    """Refuse, before anything is stored, a new start whose archived partner is not a finished run under ``runs``.
+def _partners_absent(needs, tier: str, runs: Path, root: Path) -> dict[tuple[float, float], list[str]]:
+    """The series a new start cannot join: (R, theta) -> why, for each phibar where a finished start under ``runs``
+    is new (not the archived run itself) while an archived start of that phibar is not a finished run there.
 
-    A series is assembled from the finished run directories alone, and merged per phibar: a phibar whose archived
-    start (say small-on-top, archived while its partner ran) has no run directory here would be assembled from the
-    new start alone, fail the steady gate as one initial condition only, and the archived start would be kept
-    while the new one was dropped.  Restoring the partner from its checkpoint (``bidiseg checkpoint restore``;
-    a finished start that may yet be sampled on is kept in data/inflight, ``dem.checkpoint.continuable``) lets the
-    pair be assembled and judged.
-
-    Raises
-    ------
-    ValueError
-        Naming each phibar, its archived start and what to run.
+    A series is assembled from the finished run directories alone and merged per phibar, so such a phibar would be
+    assembled from the new start alone, fail the steady gate as one initial condition only, and the archived start
+    would be kept while the new one was dropped (the R = 6, phibar = 0.5 pair's small-on-top start, archived while
+    its partner ran, lives on only in data/inflight).  The reason says what to do: wait for a partner still running,
+    restore one kept in data/inflight (``bidiseg checkpoint restore``), or run it again.
     """
-    from .dem.run import state
+    from .dem.checkpoint import _manifest, inflight_root
+    from .dem.run import run_dir, state
 
-    absent = []
+    kept = _manifest(inflight_root())
+    out: dict[tuple[float, float], list[str]] = {}
     for need in sorted((n for n in needs if n.dataset == "profiles"), key=lambda n: n.selectors):
         try:
             scenes = scenes_for(need, tier)
         except KeyError:
             continue
-        rel = _series_file(need, tier)
         done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
-        if not done or not (root / rel).exists():
+        if not done or not (root / _series_file(need, tier)).exists():
             continue
-        old = products._per_run(data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel))
+        old = products._per_run(_archived(root, _series_file(need, tier)))
         for pb in sorted({sc.particles.phibar for sc in done}):
             archived = old.get(f"{pb:g}", {}).get("scene")
-            new_ics = {sc.flow.initial_condition for sc in done if abs(sc.particles.phibar - pb) < 1e-9}
-            if isinstance(archived, dict):
-                absent += [f"{rel} phibar {pb:g}: the archived {ic} start {name}" for ic, name in archived.items()
-                           if name and ic not in new_ics]
-    if absent:
-        raise ValueError("archive: " + "; ".join(absent) + f" is not a finished run under {runs}, so its new "
-                         f"partner would be archived alone and dropped; restore it (bidiseg checkpoint restore --runs "
-                         f"{runs}) and archive again")
+            here = {sc.flow.initial_condition: sc for sc in done if abs(sc.particles.phibar - pb) < 1e-9}
+            if not isinstance(archived, dict) or all(archived.get(ic) == f"{sc.name}-{sc.key()}"
+                                                     for ic, sc in here.items()):
+                continue  # a one-sided series, or nothing new at this phibar
+            for ic, name in archived.items():
+                if not name or ic in here:
+                    continue
+                partner = next(sc for sc in scenes if abs(sc.particles.phibar - pb) < 1e-9
+                               and sc.flow.initial_condition == ic)
+                st = state(partner, runs)
+                base, key = name.rsplit("-", 1)
+                if st and st.get("stage") != "done":
+                    todo = f"it is still running ({st.get('stage')}): archive again when it is done"
+                elif run_dir(partner, runs).name in kept or f"{base}-{tier}-{key}" in kept:
+                    todo = f"restore it from data/inflight (bidiseg checkpoint restore --runs {runs}) and archive again"
+                else:
+                    todo = "it has no run directory and no checkpoint: the pair is judged only once it is run again"
+                out.setdefault((float(need.sel["R"]), float(need.sel["theta"])), []).append(
+                    f"phibar {pb:g}: the archived {ic} start {name} is not a finished run under {runs}; {todo}")
+    return out
+
+
+def _archived(root: Path, rel: str, name: str = "profiles"):
+    """An archived dataset read from this archive itself, verified against its registered hash (not through
+    :func:`bidiseg.data.load`, which ``BIDISEG_SOURCE`` may point at the paper's record)."""
+    from .data.store import HashMismatchError, Registry, read_dataset
+
+    expected = Registry(root).hashes().get(rel)
+    if expected is None:  # as bidiseg.data.load: a file that cannot be verified is not read
+        raise HashMismatchError(f"{root / rel} is not in {root / 'registry.txt'}: it cannot be verified")
+    return read_dataset(root / rel, name, expected)
 
 
 def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: dict) -> tuple[object, list[str]]:
@@ -894,7 +924,7 @@ def _merge_archived(need: Need, ds, rel: str, root: Path, tier: str, replaced: d
     if not (root / rel).exists():
         replaced[rs] = {float(pb) for pb in ds.phibar.values}
         return ds, []
-    old = data.load(need.dataset, source="shipped", root=root, tier=tier, **need.sel)
+    old = _archived(root, rel, need.dataset)
     if need.dataset == "profiles":  # one criterion for every run: the steady gate on its own samples
         from . import steadiness
 

@@ -254,7 +254,9 @@ def held_by(window: dict, n: int) -> dict[str, str]:
     if not _com_level(com, noise, crit):
         out["centre of mass"] = f"drift {com:+.2f} d^s outside its 99 % interval +-{crit * noise:.2f}"
     du, se = float(window.get("u_drift", np.nan)), float(window.get("u_noise", np.nan))
-    if np.isfinite(du) and np.isfinite(se) and not _velocity_level(du, se, crit):
+    if window.get("u_unknown"):
+        out["velocity"] = f"unknown at {window['u_unknown']} of {n} samples"
+    elif np.isfinite(du) and np.isfinite(se) and not _velocity_level(du, se, crit):
         out["velocity"] = (f"|drift| + 99 % error = {100 * abs(du):.2f} + {crit:.2f} x {100 * se:.2f} = "
                            f"{100 * (abs(du) + crit * se):.2f} % > {100 * U_DRIFT_TOL:g} %")
     return out
@@ -278,18 +280,20 @@ def drift_test(t: np.ndarray, z_com: np.ndarray, u_mean: np.ndarray | None = Non
     -------
     dict
         ``com_drift``, ``com_noise`` (d^s over the window), ``u_drift``, ``u_noise`` (fractions of the mean velocity,
-        NaN without velocities) and ``steady``.
+        NaN without velocities), ``u_unknown`` (samples whose velocity is NaN while others' is known) and ``steady``.
     """
     drift, noise, crit = com_drift(t, z_com)
     ok = _com_level(drift, noise, crit)
     u_drift = u_noise = float("nan")
+    unknown = 0
     if u_mean is not None and np.any(finite := np.isfinite(u := np.asarray(u_mean, float))):
         if finite.all():
             u_drift, u_noise, u_ok = velocity_drift(t, u)
             ok = ok and u_ok
         else:
-            ok = False
-    return {"com_drift": drift, "com_noise": noise, "u_drift": u_drift, "u_noise": u_noise, "steady": bool(ok)}
+            unknown, ok = int((~finite).sum()), False
+    return {"com_drift": drift, "com_noise": noise, "u_drift": u_drift, "u_noise": u_noise, "u_unknown": unknown,
+            "steady": bool(ok)}
 
 
 def rate_test(samples: np.ndarray, t_com: np.ndarray, z_com: np.ndarray, k: float = K_SIGMA,
@@ -394,7 +398,7 @@ def series_gate(ds, phibar: float) -> tuple[bool, str]:
             return False, "no steady certificate for this phibar"
         if cert["certified"]:
             return True, "steady: certified from both starts"
-        if "reason" in cert:  # a certificate that could not be made (products.two_sided_series) says why
+        if "reason" in cert:  # one start only, or a certificate that could not be made (products.two_sided_series)
             return False, "not certified steady: " + cert["reason"]
         return False, "not certified steady: " + (
             f"starts {cert['initial_conditions']}, rate tests "
