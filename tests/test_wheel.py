@@ -12,6 +12,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _registered() -> list[str]:
+    """The files data/registry.txt lists."""
+    return [line.split()[0] for line in (ROOT / "data" / "registry.txt").read_text().splitlines() if line.strip()]
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     pytest.importorskip("hatchling")
@@ -35,7 +40,7 @@ def test_sdist_holds_source_tests_book_and_archive_but_no_working_state(sdist):
 
     with tarfile.open(sdist) as tar:
         names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    registered = [line.split()[0] for line in (ROOT / "data" / "registry.txt").read_text().splitlines() if line.strip()]
+    registered = _registered()
     assert registered and all(f"data/{f}" in names for f in registered)
     for need in ("src/bidiseg/__init__.py", "tests/test_wheel.py", "book/_toc.yml", "noxfile.py", "environment.lock",
                  "data/README.md"):
@@ -45,7 +50,7 @@ def test_sdist_holds_source_tests_book_and_archive_but_no_working_state(sdist):
 
 def test_wheel_holds_every_registered_file_and_no_checkpoints(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    registered = [line.split()[0] for line in (ROOT / "data" / "registry.txt").read_text().splitlines() if line.strip()]
+    registered = _registered()
     assert registered and all(f"bidiseg/_archive/{f}" in names for f in registered)
     assert not any("inflight" in n for n in names)
     meta = next(n for n in names if n.endswith("METADATA"))
