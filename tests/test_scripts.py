@@ -1,0 +1,183 @@
+"""The hand scripts that look after DEM runs (scripts/): the per-core queue runner and the set-aside packer.
+
+Both guard compute or data that exists nowhere else: ``runq.sh`` decides which run a core takes next, and
+``gather_setaside.py`` packs the only surviving copy of a resampled deep run's early samples.  These tests run them
+on synthetic inputs (a stand-in for ``bidiseg``; a throw-away git repository of checkpoints)."""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import json
+import os
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).parents[1] / "scripts"
+
+
+# --- runq.sh ---------------------------------------------------------------------------------------------------
+
+FAKE_BIDISEG = """#!/usr/bin/env bash
+# stand-in for `bidiseg regenerate SCENE --tier TIER ...`: fails for scenes named bad*, and appends to the queue
+# once (as a person editing it while it runs would)
+echo "$2 $4" >> "$RUNQ_CALLS"
+if [ "$2" = first ] && [ ! -e "$RUNQ_CALLS.edited" ]; then touch "$RUNQ_CALLS.edited"; echo "mini added" >> "$RUNQ_FILE"; fi
+case "$2" in bad*) exit 3;; esac
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="bash script")
+def test_runq_runs_each_line_once_records_failures_and_rereads_the_queue(tmp_path):
+    fake = tmp_path / "bidiseg"
+    fake.write_text(FAKE_BIDISEG)
+    fake.chmod(0o755)
+    q = tmp_path / "queue_core9.txt"
+    q.write_text("# a comment\nmini first\n\nmini bad_scene\ndeep second\n")
+    (tmp_path / "queue_core9.done").write_text("deep second\n")  # finished in an earlier session: skipped
+    calls = tmp_path / "calls"
+    env = {**os.environ, "BIDISEG": str(fake), "RUNQ_CALLS": str(calls), "RUNQ_FILE": str(q)}
+    subprocess.run(["bash", str(SCRIPTS / "runq.sh"), str(q), str(tmp_path / "runs")], env=env, check=True,
+                   timeout=60)
+    assert calls.read_text().split("\n")[:-1] == ["first mini", "bad_scene mini", "added mini"]
+    assert (tmp_path / "queue_core9.done").read_text().split("\n")[:-1] == ["deep second", "mini first", "mini added"]
+    assert (tmp_path / "queue_core9.failed").read_text() == "mini bad_scene\n"
+    log = (tmp_path / "queue_core9.log").read_text()
+    assert "FAILED mini bad_scene" in log and log.rstrip().endswith("queue empty")
+
+
+# --- gather_setaside.py ----------------------------------------------------------------------------------------
+
+RUN = "chute_R6_phi0.5_th25-deep-aaaa"
+
+
+@pytest.fixture()
+def gs(tmp_path, monkeypatch):
+    """The script as a module, its repository a fresh git repository under tmp_path."""
+    spec = importlib.util.spec_from_file_location("gather_setaside", SCRIPTS / "gather_setaside.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    repo = tmp_path / "repo"
+    (repo / "data" / "inflight").mkdir(parents=True)
+    for args in (["init", "-q"], ["config", "user.email", "t@t"], ["config", "user.name", "t"]):
+        subprocess.run(["git", "-C", str(repo), *args], check=True)
+    monkeypatch.setattr(mod, "REPO", repo)
+    return mod
+
+
+def _dump(step: int, n: int = 2, x: float = 0.0) -> bytes:
+    atoms = "".join(f"{i} {x + i}\n" for i in range(n))
+    return f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX\n0 1\n0 1\n0 1\nITEM: ATOMS id x\n{atoms}".encode()
+
+
+def _meta(n_atoms: int = 2, name: str = "chute_R6_phi0.5_th25") -> dict[str, bytes]:
+    return {"scene.json": json.dumps({"name": name}).encode(), "state.json": json.dumps({"n_atoms": n_atoms}).encode(),
+            "provenance.json": b"{}"}
+
+
+def _commit_checkpoint(gs, run: str, files: dict[str, bytes]) -> None:
+    """One committed version of data/inflight/<run>.tar.xz holding ``files``."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:xz") as tar:
+        for name, data in files.items():
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+    (gs.REPO / "data" / "inflight" / f"{run}.tar.xz").write_bytes(buf.getvalue())
+    subprocess.run(["git", "-C", str(gs.REPO), "add", "-A"], check=True)
+    subprocess.run(["git", "-C", str(gs.REPO), "commit", "-qm", "checkpoint"], check=True)
+
+
+def _run_dir(root: Path, run: str, dumps: dict[str, bytes], meta: dict[str, bytes] | None = None) -> None:
+    d = root / run
+    (d / "dumps").mkdir(parents=True)
+    for name, data in (meta or _meta()).items():
+        (d / name).write_bytes(data)
+    for name, data in dumps.items():
+        (d / "dumps" / name).write_bytes(data)
+
+
+def _main(gs, monkeypatch, *args: str) -> None:
+    monkeypatch.setattr(sys, "argv", ["gather_setaside.py", *args])
+    gs.main()
+
+
+def _packed(gs, run: str = RUN) -> dict[str, bytes]:
+    with tarfile.open(gs.REPO / "data" / "setaside" / f"{run}.tar.xz", mode="r:xz") as tar:
+        return {m.name: tar.extractfile(m).read() for m in tar.getmembers()}
+
+
+def test_gather_merges_the_run_directory_and_every_checkpoint_skipping_a_cut_dump(gs, tmp_path, monkeypatch):
+    """Samples 0-1 survive only in the oldest checkpoint, 2 in the newer one (cut short in the older), 3 in the run
+    directory; an earlier key's checkpoint holds sample 0 again, identical.  All four are packed, once each."""
+    runs = tmp_path / "runs"
+    s = {i: _dump(1000 * (i + 1)) for i in range(4)}
+    _commit_checkpoint(gs, RUN, {**_meta(), "dumps/sample_000.txt": s[0], "dumps/sample_001.txt": s[1],
+                                 "dumps/sample_002.txt": s[2][:-10]})
+    _commit_checkpoint(gs, RUN, {**_meta(), "dumps/sample_002.txt": s[2], "dumps/base.txt": _dump(5)})
+    _commit_checkpoint(gs, "chute_R6_phi0.5_th25-deep-bbbb", {**_meta(), "dumps/sample_000.txt": s[0]})
+    _run_dir(runs, RUN, {"sample_003.txt": s[3], "base.txt": _dump(7)})  # the base re-dumped later: same grains
+    _main(gs, monkeypatch, RUN, "bbbb", "--runs", str(runs))
+    got = _packed(gs)
+    assert {n: got[f"dumps/sample_{i:03d}.txt"] == s[i] for i, n in enumerate(s)} == {i: True for i in s}
+    assert got["dumps/base.txt"] == _dump(7)  # the newest copy
+    assert set(got) == {*_meta(), "dumps/base.txt", *(f"dumps/sample_{i:03d}.txt" for i in s)}
+    assert not list((gs.REPO / "data" / "setaside").glob("*.tmp"))
+
+
+@pytest.mark.parametrize("cut", [1, 2, 6, 8])
+def test_gather_skips_a_dump_cut_inside_its_last_line(gs, tmp_path, monkeypatch, capsys, cut):
+    """A sample whose only copy was caught half-written (cut by ``cut`` bytes: the newline, part of the last line,
+    the whole line) is not packed; the whole samples around it are."""
+    runs = tmp_path / "runs"
+    _commit_checkpoint(gs, RUN, {**_meta(), "dumps/sample_000.txt": _dump(1000), "dumps/sample_001.txt": _dump(2000)[:-cut]})
+    _run_dir(runs, RUN, {"sample_002.txt": _dump(3000)})
+    _main(gs, monkeypatch, RUN, "--runs", str(runs))
+    assert "sample_001.txt in" in capsys.readouterr().out
+    assert sorted(n for n in _packed(gs) if "sample" in n) == ["dumps/sample_000.txt", "dumps/sample_002.txt"]
+
+
+@pytest.mark.parametrize("fault, message", [
+    ("sample differs", "differs from"),
+    ("base differs", "differs from"),
+    ("earlier key absent", "no committed checkpoint"),
+    ("earlier key is another run", "another run"),
+    ("timesteps fall", "do not rise"),
+])
+def test_gather_refuses_and_writes_nothing(gs, tmp_path, monkeypatch, capsys, fault, message):
+    runs = tmp_path / "runs"
+    s0, s1 = _dump(1000), _dump(2000)
+    checkpoint = {**_meta(), "dumps/sample_000.txt": s0, "dumps/base.txt": _dump(5)}
+    run_dumps = {"sample_001.txt": s1}
+    earlier = []
+    if fault == "sample differs":
+        run_dumps["sample_000.txt"] = _dump(1000, x=0.5)
+    elif fault == "base differs":
+        run_dumps["base.txt"] = _dump(5, x=0.5)
+    elif fault == "earlier key absent":
+        earlier = ["cccc"]
+    elif fault == "earlier key is another run":
+        _commit_checkpoint(gs, "chute_R6_phi0.5_th25-deep-bbbb", {**_meta(n_atoms=3), "dumps/sample_000.txt": s0})
+        earlier = ["bbbb"]
+    elif fault == "timesteps fall":
+        run_dumps["sample_001.txt"] = _dump(500)
+    _commit_checkpoint(gs, RUN, checkpoint)
+    _run_dir(runs, RUN, run_dumps)
+    with pytest.raises(SystemExit) as err:
+        _main(gs, monkeypatch, RUN, *earlier, "--runs", str(runs))
+    assert message in str(err.value), err.value
+    assert not (gs.REPO / "data" / "setaside").exists() or not list((gs.REPO / "data" / "setaside").iterdir())
+
+
+def test_gather_null_the_same_inputs_without_a_fault_pack(gs, tmp_path, monkeypatch):
+    """The refusal test's inputs with no fault: packed (so each refusal above is the fault's, not the set-up's)."""
+    runs = tmp_path / "runs"
+    _commit_checkpoint(gs, RUN, {**_meta(), "dumps/sample_000.txt": _dump(1000), "dumps/base.txt": _dump(5)})
+    _commit_checkpoint(gs, "chute_R6_phi0.5_th25-deep-bbbb", {**_meta(), "dumps/sample_000.txt": _dump(1000)})
+    _run_dir(runs, RUN, {"sample_001.txt": _dump(2000)})
+    _main(gs, monkeypatch, RUN, "bbbb", "--runs", str(runs))
+    assert sorted(_packed(gs)) == sorted([*_meta(), "dumps/base.txt", "dumps/sample_000.txt", "dumps/sample_001.txt"])
