@@ -10,6 +10,7 @@ import importlib.util
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -57,7 +58,10 @@ RUN = "chute_R6_phi0.5_th25-deep-aaaa"
 
 @pytest.fixture()
 def gs(tmp_path, monkeypatch):
-    """The script as a module, its repository a fresh git repository under tmp_path."""
+    """The script as a module, its repository a fresh git repository under tmp_path (the script reads committed
+    checkpoints with git, so without git there is nothing to test)."""
+    if shutil.which("git") is None:
+        pytest.skip("gather_setaside.py reads checkpoints with git, which this machine lacks")
     spec = importlib.util.spec_from_file_location("gather_setaside", SCRIPTS / "gather_setaside.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
