@@ -803,7 +803,7 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
         One line per product stored: its runs and phibar, and complete or the runs it lacks (phibar and start),
         with the merge's decisions; first, each series not stored for a start's absent partner.
     """
-    from .dem.run import run_dir, state
+    from .dem.run import run_dir
 
     root = Path(root or data.archive_root())
     log = []
@@ -816,11 +816,7 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
                                               n.selectors)):
         if need.dataset in DERIVED:  # the fits: stored below, from the series
             continue
-        try:
-            scenes = scenes_for(need, tier)
-        except KeyError:
-            continue
-        done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
+        scenes, done = _finished(need, tier, runs)
         if not done or (need.dataset in SERIES and (float(need.sel["R"]), float(need.sel["theta"])) in blocked):
             continue
         missing = sorted(sc.particles.phibar for sc in scenes if sc not in done)
@@ -852,6 +848,18 @@ def archive_finished(tier: str, runs: Path, root: Path | None = None) -> list[st
     return log
 
 
+def _finished(need: Need, tier: str, runs: Path) -> tuple[list, list]:
+    """(the scenes of ``need`` at ``tier``, those whose run under ``runs`` is done); none for a need the tier's
+    catalogue does not hold."""
+    from .dem.run import state
+
+    try:
+        scenes = scenes_for(need, tier)
+    except KeyError:
+        return [], []
+    return scenes, [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
+
+
 def _series_file(need: Need, tier: str) -> str:
     """The archive path of a series product (profiles, cgscan) of a tier."""
     return f"{tier}/{need.dataset}_R{need.sel['R']:g}_theta{need.sel['theta']:g}.nc"
@@ -873,11 +881,7 @@ def _partners_absent(needs, tier: str, runs: Path, root: Path) -> dict[tuple[flo
     kept = _manifest(inflight_root())
     out: dict[tuple[float, float], list[str]] = {}
     for need in sorted((n for n in needs if n.dataset == "profiles"), key=lambda n: n.selectors):
-        try:
-            scenes = scenes_for(need, tier)
-        except KeyError:
-            continue
-        done = [sc for sc in scenes if (state(sc, runs) or {}).get("stage") == "done"]
+        scenes, done = _finished(need, tier, runs)
         if not done or not (root / _series_file(need, tier)).exists():
             continue
         old = products._per_run(_archived(root, _series_file(need, tier)))
