@@ -40,14 +40,12 @@ def _versions(name: str):
 
 
 def _complete(data: bytes) -> bool:
-    """A whole text dump: its line count is the header's 9 plus its NUMBER OF ATOMS, it ends in a newline, and every
-    atom line has the ITEM: ATOMS header's columns (a checkpoint copies live dumps, so one caught half-written would
-    be short, or cut inside its last line)."""
+    """A whole text dump: it ends in a newline and its line count is the header's 9 plus its NUMBER OF ATOMS (a
+    checkpoint copies live dumps, so one caught half-written is a prefix: short by whole lines, or cut inside its
+    last line and so without the final newline)."""
     lines = data[:-1].split(b"\n") if data.endswith(b"\n") else []
-    if len(lines) < 9 or not lines[2].startswith(b"ITEM: NUMBER OF ATOMS") or len(lines) != 9 + int(lines[3]):
-        return False
-    columns = len(lines[8].split()) - 2
-    return all(len(line.split()) == columns for line in lines[9:])
+    return (len(lines) >= 9 and lines[2].startswith(b"ITEM: NUMBER OF ATOMS") and lines[3].strip().isdigit()
+            and len(lines) == 9 + int(lines[3]))
 
 
 def _body(data: bytes) -> bytes:

@@ -36,12 +36,12 @@ case "$2" in bad*) exit 3;; esac
 def test_runq_runs_each_line_once_records_failures_and_rereads_the_queue(tmp_path):
     fake = tmp_path / "bidiseg"
     fake.write_text(FAKE_BIDISEG)
-    fake.chmod(0o755)
     q = tmp_path / "queue_core9.txt"
     q.write_text("# a comment\nmini first\n\nmini bad_scene\ndeep second\n")
     (tmp_path / "queue_core9.done").write_text("deep second\n")  # finished in an earlier session: skipped
     calls = tmp_path / "calls"
-    env = {**os.environ, "BIDISEG": str(fake), "RUNQ_CALLS": str(calls), "RUNQ_FILE": str(q)}
+    # run through bash, so a tmp mounted noexec does not fail every line (runq.sh expands $BIDISEG unquoted)
+    env = {**os.environ, "BIDISEG": f"bash {fake}", "RUNQ_CALLS": str(calls), "RUNQ_FILE": str(q)}
     subprocess.run(["bash", str(SCRIPTS / "runq.sh"), str(q), str(tmp_path / "runs")], env=env, check=True,
                    timeout=60)
     assert calls.read_text().split("\n")[:-1] == ["first mini", "bad_scene mini", "added mini"]
@@ -65,9 +65,12 @@ def gs(tmp_path, monkeypatch):
     spec = importlib.util.spec_from_file_location("gather_setaside", SCRIPTS / "gather_setaside.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    for var in [v for v in os.environ if v.startswith("GIT_")]:  # never the outer repository (e.g. from a hook)
+        monkeypatch.delenv(var)
     repo = tmp_path / "repo"
     (repo / "data" / "inflight").mkdir(parents=True)
-    for args in (["init", "-q"], ["config", "user.email", "t@t"], ["config", "user.name", "t"]):
+    for args in (["init", "-q"], ["config", "user.email", "t@t"], ["config", "user.name", "t"],
+                 ["config", "commit.gpgsign", "false"]):
         subprocess.run(["git", "-C", str(repo), *args], check=True)
     monkeypatch.setattr(mod, "REPO", repo)
     return mod
@@ -127,7 +130,7 @@ def test_gather_merges_the_run_directory_and_every_checkpoint_skipping_a_cut_dum
     _run_dir(runs, RUN, {"sample_003.txt": s[3], "base.txt": _dump(7)})  # the base re-dumped later: same grains
     _main(gs, monkeypatch, RUN, "bbbb", "--runs", str(runs))
     got = _packed(gs)
-    assert {n: got[f"dumps/sample_{i:03d}.txt"] == s[i] for i, n in enumerate(s)} == {i: True for i in s}
+    assert all(got[f"dumps/sample_{i:03d}.txt"] == s[i] for i in s)
     assert got["dumps/base.txt"] == _dump(7)  # the newest copy
     assert set(got) == {*_meta(), "dumps/base.txt", *(f"dumps/sample_{i:03d}.txt" for i in s)}
     assert not list((gs.REPO / "data" / "setaside").glob("*.tmp"))
@@ -171,10 +174,11 @@ def test_gather_refuses_and_writes_nothing(gs, tmp_path, monkeypatch, capsys, fa
         run_dumps["sample_001.txt"] = _dump(500)
     _commit_checkpoint(gs, RUN, checkpoint)
     _run_dir(runs, RUN, run_dumps)
+    (gs.REPO / "data" / "setaside").mkdir()
     with pytest.raises(SystemExit) as err:
         _main(gs, monkeypatch, RUN, *earlier, "--runs", str(runs))
     assert message in str(err.value), err.value
-    assert not (gs.REPO / "data" / "setaside").exists() or not list((gs.REPO / "data" / "setaside").iterdir())
+    assert not list((gs.REPO / "data" / "setaside").iterdir())  # no pack, no temporary file
 
 
 def test_gather_null_the_same_inputs_without_a_fault_pack(gs, tmp_path, monkeypatch):
