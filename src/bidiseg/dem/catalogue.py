@@ -16,14 +16,14 @@ from dataclasses import replace
 from .. import paper
 from . import scene as S  # noqa: N812 - short alias for the many dataclasses
 
-__all__ = ["TIERS", "R3_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
+__all__ = ["TIERS", "R3_T_MAX", "R6_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIME",
            "DEEP_PRIORITY", "CONTINUED", "DEEP_BOXES", "DEEP_MIN_LARGE", "n_large", "deep_box",
            "SHEAR_TIERS", "chute", "TC_PAIR_TC", "TC_PAIR_WINDOW", "TC_PAIR_SAMPLES", "TC_BULK_PHI_TOL",
            "TC_PAIR_SEED_TWIN", "tc_pair",
            "shear", "LONG_SHEAR", "long_shear", "catalogue", "KNOWN_DEVIATIONS", "deviations", "CLAIM_DEVIATIONS",
            "claim_deviation"]
 
-#: the longest flow stage (t_max, (d^s/g)^(1/2)) of a deep or paper run at R < 4 (R >= 4: 6000).  Raised from 6000
+#: the longest flow stage (t_max, (d^s/g)^(1/2)) of a deep or paper run at R < 4 (R >= 4: R6_T_MAX).  Raised from 6000
 #: on 2026-12-16 (session 8): the deep R = 3, phibar = 0.5 small-on-top run's large-grain centre of mass approached
 #: its plateau with tau ~ 3400 (an exponential fit to t = 120-3080; R = 6, phibar = 0.5: tau ~ 600), which put the
 #: steady test (<= 0.05 d^l per 200-unit window) near t ~ 10^4, and the transient model with Table 1 puts phibar =
@@ -32,13 +32,21 @@ __all__ = ["TIERS", "R3_T_MAX", "DEEP_STEADY", "DEEP_THROUGHPUT", "DEEP_FLOW_TIM
 #: measured in session 10.)  The running run continued under the new key (:func:`bidiseg.dem.run.adopt`).
 R3_T_MAX = 20000.0
 
+#: the longest flow stage of a deep or paper run at R >= 4.  Raised from 6000 on 2026-12-18 (session 18): the deep
+#: R = 6, phibar = 0.5 large-on-top start's mean velocity approaches its steady value with tau ~ 1300-2000 (fits to
+#: its history from t >= 400-1200 with the steady value between the small-on-top start's 96.7 and 105), so the
+#: resampling rule (steadiness.stopping_trials, 200 trials) stops it before flow t 7000 in only 28-100 % of trials,
+#: and before 9000 in 99-100 %; the small-on-top start stopped at 4880.  ~6 tau of the slowest fit, as R3_T_MAX was
+#: set from tau 3400.  The running and finished runs continue under the new keys (:func:`bidiseg.dem.run.adopt`).
+R6_T_MAX = 12000.0
+
 #: steady detection of the deep and paper chutes at R < 4 and R >= 4: the plateau test starts the sampling, which goes
 #: on until the last 10 samples' centre of mass and mean velocity are level (``resample``; set 2026-12-17, session
 #: 9: both deep phibar = 0.5 runs passed the plateau test while their velocity still rose 0.35-0.9 % per 100 time
 #: units, so their 10 samples would have failed the certificate's rate test).  The running runs continued under the
 #: new keys (:func:`bidiseg.dem.run.adopt`).
 DEEP_STEADY = (S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R3_T_MAX, resample=True),
-               S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=6000.0, resample=True))
+               S.Steady(window=200.0, com=0.05, t_min=600.0, t_max=R6_T_MAX, resample=True))
 
 #: chute parameters per tier: box (in d^l) and, where a pair, steady detection for R < 4 and R >= 4, mass per area,
 #: t_c, sampling (its value is long: read it in the source, or print it)
