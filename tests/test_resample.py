@@ -233,6 +233,10 @@ def test_min_samples_keeps_a_level_window_sampling_and_moves_the_bound(tmp_path)
     acc = _worker(tmp_path / "acc", sc, accelerating, N + 3, t=sc.flow.settle_time + 2500.0)
     assert not sc.flow.sampled_enough(acc)
     assert sc.flow.expected_time(sc) == sc.flow.settle_time + 1500.0 + (N + 3) * 100.0
+    # Scene.flow_bound, the one place the bound is written: the worker's stop, the projection and the page read it
+    assert (sc.flow_bound, _scene(t_max=1500.0).flow_bound) == (1500.0 + (N + 3) * 100.0, 1500.0 + N * 100.0)
+    assert sc.flow.sampled_enough(_worker(tmp_path / "at", sc, accelerating, N + 3, t=sc.flow.settle_time + 2800.0))
+    assert "flow_bound" not in json.dumps(sc.spec())
 
 
 def _stopped(root, sc, at_bound):

@@ -213,7 +213,7 @@ def projected_end(d: Path) -> dict | None:
     if st.get("stage") != "sample" or not sc.steady.resample or st.get("samples", 0) < o.n_samples:
         return None
     n_bound = max(o.n_samples, sc.steady.min_samples)  # no window is judged before this many samples
-    bound = sc.steady.t_max + n_bound * o.sample_every
+    bound = sc.flow_bound
     judged = max((st.get("sample_window") or {}).get("last", st["samples"] - 2) + 1, n_bound - 1)
     first = _first_kept(d, st)  # a run restored from a checkpoint lacks the dumps before its window
     try:

@@ -288,6 +288,12 @@ class Scene:
         spec["steady"] = self.steady.spec()
         return spec
 
+    @property
+    def flow_bound(self) -> float:
+        """The flow time of a run's last possible sample, ``t_max + max(n_samples, min_samples) * sample_every``:
+        where a resampling run stops whether or not its samples are level (:class:`Steady`); not part of the key."""
+        return self.steady.t_max + max(self.outputs.n_samples, self.steady.min_samples) * self.outputs.sample_every
+
     def key(self) -> str:
         """The content key: the first 16 hex digits of the sha256 of the canonical spec JSON."""
         blob = json.dumps(self.spec(), sort_keys=True, separators=(",", ":"))

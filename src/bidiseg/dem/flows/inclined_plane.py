@@ -331,7 +331,7 @@ class InclinedPlane(Flow):
         from ..products import sample_stats
 
         sc, st = worker.scene, worker.state
-        o, n = sc.outputs, sc.outputs.n_samples
+        n = sc.outputs.n_samples
         if st["samples"] < max(n, sc.steady.min_samples):
             return False
         if not sc.steady.resample:
@@ -343,8 +343,7 @@ class InclinedPlane(Flow):
         first = st["samples"] - n
         t, u, z_com = sample_stats(worker.dir, sc, range(first, st["samples"]))
         test = steadiness.drift_test(t, z_com, u if sc.outputs.velocity else None)
-        n_bound = max(n, sc.steady.min_samples)
-        bound = worker.time() - self.time_origin() >= sc.steady.t_max + n_bound * o.sample_every - 1e-9
+        bound = worker.time() - self.time_origin() >= sc.flow_bound - 1e-9
         st["sample_window"] = {"first": first, "last": st["samples"] - 1,
                                **{k: float(v) for k, v in test.items() if k != "steady"},
                                "u_last": float(u[-1]), "z_com_last": float(z_com[-1]),
@@ -352,9 +351,8 @@ class InclinedPlane(Flow):
         return bool(test["steady"] or bound)
 
     def expected_time(self, scene: Scene) -> float:
-        """settle + t_max + sampling (at least ``steady.min_samples`` samples)."""
-        o = scene.outputs
-        return self.settle_time + scene.steady.t_max + max(o.n_samples, scene.steady.min_samples) * o.sample_every
+        """settle + t_max + sampling (at least ``steady.min_samples`` samples): settle + ``scene.flow_bound``."""
+        return self.settle_time + scene.flow_bound
 
     # -- products --
     def time_origin(self) -> float:
