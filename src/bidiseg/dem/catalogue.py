@@ -34,12 +34,13 @@ R3_T_MAX = 20000.0
 
 #: the longest flow stage of a deep or paper run at R >= 4.  Raised from 6000 on 2026-12-18 (session 19, from what
 #: session 18 measured): the deep R = 6, phibar = 0.5 large-on-top start's mean velocity, fitted on its history to
-#: t 1640 (from t >= 400-1200, with the steady value between the small-on-top start's 96.7 and 105), approached it
-#: with tau ~ 1300-2000, so the resampling rule (steadiness.stopping_trials, 200 trials) stopped it before flow
-#: t 7000 in only 28-100 % of trials, and before 9000 in 99-100 %; the small-on-top start stopped at 4880.  ~6 tau
-#: of the slowest fit, as R3_T_MAX was set from tau 3400.  (Refitted on its history to t 2120, with the steady value
-#: free: tau 2729 from t >= 400, which this bound lets stop; from t >= 800 the fit runs away; data/README, session
-#: 19.)  The running and finished runs continue under the new keys (:func:`bidiseg.dem.run.adopt`).
+#: simulated t 1640 (flow t 1560; fits from t >= 400-1200, with the steady value between the small-on-top start's
+#: 96.7 and 105), approached it with tau ~ 1300-2000, so the resampling rule (steadiness.stopping_trials, 200
+#: trials) stopped it before flow t 7000 in only 28-100 % of trials, and before 9000 in 99-100 %; the small-on-top
+#: start stopped at 4880.  ~6 tau of the slowest fit, as R3_T_MAX was set from tau 3400.  (Refitted on its history
+#: to simulated t 2120, with the steady value free: tau 2729 from t >= 400, which this bound lets stop; from t >= 800
+#: the fit runs away; data/README, session 19.)  The running and finished runs continue under the new keys
+#: (:func:`bidiseg.dem.run.adopt`).
 R6_T_MAX = 12000.0
 
 #: steady detection of the deep and paper chutes at R < 4 and R >= 4: the plateau test starts the sampling, which goes

@@ -290,8 +290,9 @@ class Scene:
 
     @property
     def flow_bound(self) -> float:
-        """The flow time of a run's last possible sample, ``t_max + max(n_samples, min_samples) * sample_every``:
-        where a resampling run stops whether or not its samples are level (:class:`Steady`); not part of the key."""
+        """The bound on an inclined-plane run's flow time, ``t_max + max(n_samples, min_samples) * sample_every``: a
+        resampling run stops at its first sample at or after it, whether or not its samples are level
+        (:class:`Steady`); not part of the key."""
         return self.steady.t_max + max(self.outputs.n_samples, self.steady.min_samples) * self.outputs.sample_every
 
     def key(self) -> str:
