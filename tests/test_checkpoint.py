@@ -178,6 +178,11 @@ def test_a_finished_start_that_may_be_sampled_on_is_kept_until_it_can_not(tmp_pa
         return
     assert [p.name for p in written] == [f"{run.name}.tar.xz"] and man[run.name]["stage"] == "done"
     assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []  # finished: not packed again
+    restart = os.urandom(4096)  # unless its restart is replaced (a repaired one): then packed once more
+    (run / "restart.bin").write_bytes(restart)
+    (run / "state.json").write_text(json.dumps(dict(st, restart_sha256=hashlib.sha256(restart).hexdigest())))
+    assert [p.name for p in checkpoint.save(tmp_path / "runs", tmp_path / "inflight")] == [f"{run.name}.tar.xz"]
+    assert checkpoint.save(tmp_path / "runs", tmp_path / "inflight") == []
     more = replace(sc, steady=replace(sc.steady, min_samples=12))
     d = adopt(more, tmp_path / "fresh", inflight=tmp_path / "inflight")  # a fresh machine: nothing on disk
     assert d == run_dir(more, tmp_path / "fresh")

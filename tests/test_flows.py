@@ -191,6 +191,39 @@ def test_an_interrupted_run_resumes_to_the_same_end(fake_worker, tmp_path, make)
         assert any(line.startswith("read_restart") for line in logs2[-1])  # it did resume from the restart
 
 
+def test_a_resumed_run_that_finishes_without_a_step_keeps_its_restart(fake_worker, tmp_path):
+    """A run resumed into a stage it leaves at once (an adopted run whose window is already level) must not rewrite
+    restart.bin: ``write_restart`` before any ``run`` loses the contact history (measured in LAMMPS, session 19)."""
+    from bidiseg.dem import worker
+    from bidiseg.dem.checkpoint import file_sha256
+
+    sc = catalogue.chute(3, 0.5, 25, "smoke")
+    d = tmp_path / "run"
+    st, _, _ = fake_worker(sc, d)
+    st = json.loads((d / "state.json").read_text())
+    st["stage"] = "sample"  # as adopt leaves it: n_samples taken, so sampled_enough ends it on resuming
+    (d / "state.json").write_text(json.dumps(st))
+    (d / "restart.bin").write_text((d / "restart.bin").read_text() + "with contact history\n")  # tell copies apart
+    st["restart_sha256"] = file_sha256(d / "restart.bin")
+    (d / "state.json").write_text(json.dumps(st))
+    before = (d / "restart.bin").read_bytes()
+    _FakeLammps.budget = None
+    w = worker.Worker(d)
+    with contextlib.redirect_stdout(io.StringIO()):
+        w.run()
+    assert not any(line.startswith(("run ", "write_restart")) for line in w.lmp.log)
+    after = json.loads((d / "state.json").read_text())
+    assert after["stage"] == "done" and (d / "restart.bin").read_bytes() == before
+    assert after["restart_sha256"] == file_sha256(d / "restart.bin")
+    # the null: a resumed run that steps writes its restart as before
+    after["stage"], after["samples"] = "sample", after["samples"] - 1
+    (d / "state.json").write_text(json.dumps(after))
+    w = worker.Worker(d)
+    with contextlib.redirect_stdout(io.StringIO()):
+        w.run()
+    assert any(line.startswith("write_restart") for line in w.lmp.log) and (d / "restart.bin").read_bytes() != before
+
+
 # --- products ----------------------------------------------------------------------------------------------------
 
 

@@ -119,7 +119,8 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
     stale copy of that predecessor under ``runs`` is never checkpointed.  The manifest is written after each archive;
     checkpoints are removed only after the manifest no longer lists them.
     A run without a ``restart.bin`` yet is skipped.  Each archive's SHA-256, size, stage, wall time, number of
-    samples and time of saving are recorded in ``dest/MANIFEST.json``.
+    samples, its restart's SHA-256 and time of saving are recorded in ``dest/MANIFEST.json``; a finished run is
+    packed again only when its restart changed.
 
     Parameters
     ----------
@@ -152,8 +153,10 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
             if prune:
                 drops += [run.name, *_adopted_from(run)]
             continue
-        if state.get("stage") == "done" and man.get(run.name, {}).get("stage") == "done":
-            continue  # kept finished, unchanged since
+        kept = man.get(run.name, {})
+        if state.get("stage") == "done" and kept.get("stage") == "done" and \
+                kept.get("restart_sha256") == state.get("restart_sha256"):
+            continue  # kept finished, its restart unchanged since (a repaired restart is packed again)
         if not (run / "restart.bin").exists():
             continue
         blobs = _snapshot(run)
@@ -163,6 +166,7 @@ def save(runs: Path, dest: Path | None = None, prune: bool = True) -> list[Path]
         os.replace(tmp, dest / f"{run.name}.tar.xz")
         st = json.loads(blobs["state.json"])
         man[run.name] = {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data), "stage": st["stage"],
+                         "restart_sha256": st.get("restart_sha256"),
                          "wall_s": round(st.get("wall", 0.0), 1), "samples": st.get("samples", 0),
                          "saved": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         _write_manifest(dest, man)  # each archive with its hash at once: a save cut short leaves none unlisted

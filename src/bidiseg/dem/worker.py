@@ -67,6 +67,8 @@ class Worker:
         self.dt = self.scene.contact.dt
         self.chunk = self._chunk_length()
         self.last_steps = 0
+        self.steps_run = 0  # steps this process has run (run_for)
+        self.resumed = False  # read from restart.bin (start): with no step run since, that file is still the state
 
     def _chunk_length(self) -> float:
         o, s = self.scene.outputs, self.scene.steady
@@ -118,6 +120,7 @@ class Worker:
         t0 = time.perf_counter()
         self.lmp.command(f"run {steps} post no")
         self.last_steps = steps
+        self.steps_run += steps
         return time.perf_counter() - t0
 
     def run_toward(self, t_next: float, first: bool) -> float:
@@ -147,7 +150,15 @@ class Worker:
 
         The restart goes to ``restart.tmp``; rank 0 then writes the state naming its SHA-256 and renames the
         restart to ``restart.bin`` (:func:`bidiseg.dem.checkpoint.verify_restart` completes an interrupted rename).
+        A resumed run that has not stepped yet (e.g. one adopted into sampling whose window is already level) keeps
+        the restart it was read from: ``write_restart`` before any ``run`` writes the grains without their contact
+        history (measured on the deep R = 6, phibar = 0.5 small-on-top start, session 19: its forces then equal a
+        history-free state's), so only the state is written.
         """
+        if self.resumed and self.steps_run == 0:
+            if self.rank == 0:
+                _atomic_json(self.state_path, self.state)
+            return
         tmp = self.dir / "restart.tmp"
         self.lmp.command(f"write_restart {tmp}")
         if self.rank == 0:  # state first, naming the new restart's checksum: a crash between leaves both recoverable
@@ -204,6 +215,7 @@ class Worker:
         if self.state is not None and restart.exists():
             verify_restart(self.dir)
             self.cmds(deck.setup_commands(self.scene, None, str(restart)))
+            self.resumed = True
             return False
         pl = place.place(self.scene)
         if self.rank == 0:
