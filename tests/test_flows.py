@@ -202,7 +202,6 @@ def test_a_resumed_run_that_finishes_without_a_step_keeps_its_restart(fake_worke
     st, _, _ = fake_worker(sc, d)
     st = json.loads((d / "state.json").read_text())
     st["stage"] = "sample"  # as adopt leaves it: n_samples taken, so sampled_enough ends it on resuming
-    (d / "state.json").write_text(json.dumps(st))
     (d / "restart.bin").write_text((d / "restart.bin").read_text() + "with contact history\n")  # tell copies apart
     st["restart_sha256"] = file_sha256(d / "restart.bin")
     (d / "state.json").write_text(json.dumps(st))
