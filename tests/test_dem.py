@@ -94,6 +94,66 @@ def test_same_spec_same_seed_gives_identical_output(smoke_r3, tmp_path):
         assert f.read_bytes() == (d2 / "dumps" / f.name).read_bytes()
 
 
+def _flow_from_restart(sc, d, steps, frame):
+    """The run's flow stage resumed from its restart, the box replicated 2 x 2 laterally, for ``steps`` steps in the
+    lab frame or through ``frame`` (the commands into a frame and back); per-atom x, v, omega by id, the box and the
+    mean velocity.  Replicated, because in the smoke box itself (2 d^l wide: a large grain has two images of another
+    within its neighbour cutoff) the trajectory depends on where the periodic boundary is and when the lists are
+    rebuilt: skin 0.45 against 0.3, both in the lab frame, differ by |dv| 9e-3 after 30 steps.  Not so at 2 x 2,
+    nor in the deep box (3 d^l): the frame against the lab there, 400 steps, |dv| 3e-11 (session 21)."""
+    from lammps import lammps
+
+    st = json.loads((d / "state.json").read_text())
+    n, nb = st["n_atoms"], st["n_base"]
+    data_file = d.parent / "flowing.data"  # the restart's grains and velocities, without the contact history
+    if not data_file.exists():
+        lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        lmp.commands_list(deck.setup_commands(sc, None, str(d / "restart.bin")) + [f"write_data {data_file}"])
+        lmp.close()
+    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        setup = deck.setup_commands(sc, str(data_file))
+        k = setup.index(f"read_data {data_file}") + 1
+        for c in setup[:k] + ["replicate 2 2 1"] + setup[k:] + [
+                f"variable isbase atom (id-1)-floor((id-1)/{n})*{n}<{nb}", "group base variable isbase",
+                "group flow subtract all base", "group flowL intersect flow large",
+                *sc.flow.flow_commands(sc, fresh=False)]:
+            lmp.command(c)
+        into, back = frame or ([], [])
+        for c in [*into, f"run {steps} post no", *back]:
+            lmp.command(c)
+        n = lmp.get_natoms()
+        order = np.argsort(np.array(lmp.numpy.extract_atom("id")[:n]))
+        got = {k: np.array(lmp.numpy.extract_atom(k)[:n])[order] for k in ("x", "v", "omega")}
+        lo, hi = lmp.extract_box()[:2]
+        return got, np.subtract(hi, lo), float(lmp.extract_variable("vx"))
+    finally:
+        lmp.close()
+
+
+def test_the_co_moving_frame_steps_the_lab_frames_flow(smoke_r3):
+    """Galilean invariance, to rounding: 300 steps of a flowing chute in the frame moving at 0.8 of its mean velocity
+    (deck.CO_MOVING), then back, give the lab frame's velocities and spins, and its positions shifted by -V t along
+    the periodic x.  The null: the same frame with the base left at rest in it (so moving at +V in the lab) differs."""
+    sc, d, _ = smoke_r3
+    steps = 300
+    lab, box, u = _flow_from_restart(sc, d, steps, None)
+    V = 0.8 * u
+    both = (sc.flow.frame_commands(sc, V, True), sc.flow.frame_commands(sc, V, False))
+    got, _, u2 = _flow_from_restart(sc, d, steps, both)
+    assert u > 1 and u2 == pytest.approx(u, rel=1e-10)
+    for k in ("v", "omega"):
+        assert np.abs(got[k] - lab[k]).max() <= 1e-8 * np.abs(lab[k]).max(), k
+    shift = got["x"] - lab["x"]
+    shift[:, 0] += V * steps * sc.contact.dt
+    shift -= box * np.round(shift / box)  # modulo the periodic box
+    assert np.abs(shift).max() < 1e-8
+    resting_base = [c for c in both[0] if not c.startswith(("velocity base", "fix frame"))]
+    lab_base = [c for c in both[1] if not c.startswith(("unfix frame", "velocity base"))]
+    null, _, _ = _flow_from_restart(sc, d, steps, (resting_base, lab_base))
+    assert np.abs(null["v"] - lab["v"]).max() > 1e-3 * np.abs(lab["v"]).max()
+
+
 def test_kill_mid_run_then_resume_and_finish(tmp_path):
     sc = catalogue.chute(3, 0.3, 25, "smoke")
     d = regenerate(sc, tmp_path, progress=False, max_seconds=8)

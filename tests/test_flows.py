@@ -139,8 +139,10 @@ class _FakeLammps:
     def get_thermo(self, key):
         return float(self.step)
 
+    near_wall = 0.0
+
     def extract_variable(self, name):
-        return {"vx": 5.0, "comL": 10.0}[name]
+        return {"vx": 5.0, "comL": 10.0, "nearwall": _FakeLammps.near_wall}[name]
 
     def get_natoms(self):
         return 100
@@ -189,6 +191,30 @@ def test_an_interrupted_run_resumes_to_the_same_end(fake_worker, tmp_path, make)
         st2, dumps2, logs2 = fake_worker(sc, tmp_path / ("cut" + "_".join(map(str, cut))), cut)
         assert st2 == st and dumps2 == dumps
         assert any(line.startswith("read_restart") for line in logs2[-1])  # it did resume from the restart
+
+
+@pytest.mark.parametrize("near_wall", [0.0, 1.0])
+def test_a_co_moving_chute_leaves_its_frame_before_anything_is_kept(fake_worker, tmp_path, monkeypatch, near_wall):
+    """A tier with a co-moving frame (deck.CO_MOVING) steps every flow and sample chunk in it and returns to the lab
+    frame before each restart, dump and measurement; none while a flowing grain is within reach of the wall; the
+    interrupted run still ends as the uninterrupted one, and each launch records the frame."""
+    monkeypatch.setitem(deck.CO_MOVING, "smoke", 0.8)
+    monkeypatch.setattr(_FakeLammps, "near_wall", near_wall)
+    sc = catalogue.chute(3, 0.5, 25, "smoke")
+    st, dumps, logs = fake_worker(sc, tmp_path / "once")
+    log = logs[0]
+    enter, leave = sc.flow.frame_commands(sc, 4.0, True), sc.flow.frame_commands(sc, 4.0, False)  # 0.8 x vx 5
+    runs = [i for i, c in enumerate(log) if c.startswith("run ")]
+    framed = [i for i in runs if log[i - len(enter):i] == enter]
+    assert all(log[i + 1:i + 1 + len(leave)] == leave for i in framed)  # out of the frame straight after its run
+    assert sum(c.startswith("fix frame") for c in log) == len(framed) and "unfix frame" in leave
+    if near_wall:
+        assert not framed
+        return
+    flow_start = log.index("fix nve flow nve/sphere")
+    assert framed == [i for i in runs if i > flow_start]  # every flow and sample chunk, none of the settling
+    st2, dumps2, _ = fake_worker(sc, tmp_path / "cut", [3])
+    assert st2 == st and dumps2 == dumps
 
 
 def test_a_resumed_run_that_finishes_without_a_step_keeps_its_restart(fake_worker, tmp_path):

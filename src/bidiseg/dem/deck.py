@@ -18,7 +18,8 @@ from .species import Species
 if TYPE_CHECKING:
     from .scene import Scene
 
-__all__ = ["NEIGHBOR_SKIN", "DEFAULT_SKIN", "neighbor_skin", "pair_commands", "wall_commands", "setup_commands",
+__all__ = ["NEIGHBOR_SKIN", "DEFAULT_SKIN", "neighbor_skin", "CO_MOVING", "co_moving_fraction", "pair_commands",
+           "wall_commands", "setup_commands",
            "deck_text", "deck_hash"]
 
 #: the neighbour skin (d^s) of the multi-style lists, everywhere but the tiers named in :data:`NEIGHBOR_SKIN`:
@@ -46,6 +47,33 @@ def neighbor_skin(scene: Scene) -> float:
         Skin in d^s.
     """
     return NEIGHBOR_SKIN.get(scene.tier, DEFAULT_SKIN)
+
+
+#: A tier's co-moving frame: its chutes step each chunk in a frame moving down-slope at this fraction of the flowing
+#: grains' mean velocity (:meth:`bidiseg.dem.scene.InclinedPlane.frame_commands`), and return to the lab frame before
+#: anything is measured, dumped or written.  Performance only, like the skin: Galilean invariance (gravity, contacts
+#: and damping see relative velocities; the frozen base and the wall move at minus the frame speed), so the lists are
+#: rebuilt when the fastest grain *relative to the frame* has moved skin/2.  The base, at rest in the lab, then moves
+#: too, so the best frame is about half the surface speed, ~0.8 of the mean (a Bagnold profile's mean is 0.6 of its
+#: surface).  Measured on the deep R = 6, phibar = 0.7 large-on-top flow at t = 1520 (26,926 grains, mean u 74),
+#: 1000 steps, CPU seconds: lab 22.7 (250 builds), frame 50 19.5 (166), 60 19.2 (161), 70 19.6 (166):  x1.18.
+CO_MOVING = {"deep": 0.8, "paper": 0.8}
+
+
+def co_moving_fraction(scene: Scene) -> float | None:
+    """The scene's co-moving frame speed as a fraction of the mean flow velocity (:data:`CO_MOVING`), or None.
+
+    Parameters
+    ----------
+    scene : Scene
+        The run.
+
+    Returns
+    -------
+    float or None
+        None for tiers that step in the lab frame and for flows other than the inclined plane.
+    """
+    return CO_MOVING.get(scene.tier) if scene.flow.kind == "inclined_plane" else None
 
 
 def pair_commands(scene: Scene) -> list[str]:

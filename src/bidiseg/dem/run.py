@@ -272,12 +272,12 @@ def state(scene: Scene, root: Path) -> dict | None:
 
 
 def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[str], launcher: str | None) -> None:
-    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads, neighbour skin, the command line that
-    starts the worker and the launcher template it came from) to provenance.json."""
+    """Append this launch (deck hash, LAMMPS version, package version, ranks, threads, neighbour skin, co-moving frame,
+    the command line that starts the worker and the launcher template it came from) to provenance.json."""
     import datetime
 
     from .. import __version__
-    from .deck import deck_hash, neighbor_skin
+    from .deck import co_moving_fraction, deck_hash, neighbor_skin
     from .engine import lammps_version
 
     p = d / "provenance.json"
@@ -285,6 +285,7 @@ def _record_launch(d: Path, scene: Scene, ranks: int, threads: int, cmd: list[st
     prov["launches"].append({
         "deck_hash": deck_hash(scene), "lammps_version": lammps_version(), "bidiseg_version": __version__,
         "ranks": ranks, "threads": threads, "neighbor_skin": neighbor_skin(scene),
+        "co_moving_frame": co_moving_fraction(scene),
         "started": datetime.datetime.now(datetime.UTC).isoformat(),
         "launch_line": shlex.join(cmd), "launcher": launcher,
     })

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..deck import wall_commands
+from ..deck import co_moving_fraction, wall_commands
 from ..flow import Flow
 from ..layout import BASE, SAMPLE, SPACETIME, dump_name
 from ..place import Placement, draw_diameters, lattice, monolayer
@@ -254,7 +254,76 @@ class InclinedPlane(Flow):
             "variable vx equal vcm(flow,x)",  # mass-weighted mean down-slope velocity of the flowing grains
             "variable comL equal xcm(flowL,z)",  # large-particle centre of mass height
         ]
+        if co_moving_fraction(scene) is not None:  # the flowing grains within reach of the wall (frame_speed)
+            cmds += [f"region nearwall block INF INF INF INF INF {0.6 * scene.particles.R:.10g} units box",
+                     "variable nearwall equal count(flow,nearwall)"]
         return cmds
+
+    # -- the co-moving frame (performance only: deck.CO_MOVING) --
+    @staticmethod
+    def frame_speed(worker: Worker) -> float:
+        """The speed of the frame the next chunk steps in: ``deck.CO_MOVING`` of the mean flow velocity, or 0 (the
+        lab frame) for other tiers, before the flow moves down-slope, and while a flowing grain is within reach of
+        the wall at z = 0 (the wall is re-created to move with the frame, which would drop that contact's history).
+
+        Parameters
+        ----------
+        worker : bidiseg.dem.worker.Worker
+            The running worker, in the lab frame.
+
+        Returns
+        -------
+        float
+            V, d^s/(d^s/g)^(1/2).
+        """
+        f = co_moving_fraction(worker.scene)
+        if f is None or float(worker.lmp.extract_variable("nearwall")) > 0:
+            return 0.0
+        return max(f * float(worker.lmp.extract_variable("vx")), 0.0)
+
+    @staticmethod
+    def frame_commands(scene: Scene, V: float, enter: bool) -> list[str]:
+        """Into (``enter``) or out of the frame moving down-slope at ``V``: the flowing grains' x velocity shifted by
+        -V (+V back), the frozen base moved at -V (``fix move``; stopped again on leaving) and the wall at z = 0
+        sheared at -V.  Galilean invariance: every contact, damping and gravity force is the lab frame's; positions
+        differ by the uniform translation -V t along the periodic x, which no profile sees.
+
+        Parameters
+        ----------
+        scene : Scene
+        V : float
+            The frame speed (> 0).
+        enter : bool
+            True into the frame, False back to the lab.
+
+        Returns
+        -------
+        list of str
+        """
+        wall = wall_commands(scene, "flow")[0]
+        cmds = [f"variable frame_vx atom vx{'-' if enter else '+'}{V:.17g}",
+                "velocity flow set v_frame_vx NULL NULL units box", "unfix wall"]
+        if enter:
+            return cmds + [f"{wall} shear x {-V:.17g}", f"velocity base set {-V:.17g} 0 0 units box",
+                           f"fix frame base move linear {-V:.17g} 0 0 units box"]
+        return cmds + [wall, "unfix frame", "velocity base set 0 0 0 units box"]
+
+    def run_chunk(self, worker: Worker, run, *args) -> float:
+        """``run(*args)`` (the worker's ``run_for`` or ``run_toward``) in the co-moving frame (:meth:`frame_speed`),
+        back in the lab frame after it: restarts, dumps and the measured velocity are always the lab frame's.
+
+        Returns
+        -------
+        float
+            The wall time ``run`` returned.
+        """
+        V = self.frame_speed(worker)
+        if V > 0:
+            worker.cmds(self.frame_commands(worker.scene, V, True))
+        wall = run(*args)
+        if V > 0:
+            worker.cmds(self.frame_commands(worker.scene, V, False))
+        return wall
 
     def deck_stages(self, scene: Scene) -> list[tuple[str, list[str]]]:
         """``settle`` then ``flow`` (the sampling stage issues no commands of its own)."""
@@ -280,7 +349,7 @@ class InclinedPlane(Flow):
         else:
             w.cmds(self.flow_commands(sc, fresh=False))
         while st["stage"] == "flow":
-            wall = w.run_for(w.chunk, first)
+            wall = self.run_chunk(w, w.run_for, w.chunk, first)
             first = False
             st["wall"] += wall
             t = w.time()
@@ -302,7 +371,7 @@ class InclinedPlane(Flow):
                 w.save()
                 break
             t_next = st["stage_start"] + (st["samples"] + 1) * sc.outputs.sample_every
-            wall = w.run_toward(t_next, first)
+            wall = self.run_chunk(w, w.run_toward, t_next, first)
             first = False
             st["wall"] += wall
             if w.reached(t_next):
