@@ -468,6 +468,23 @@ def test_status_reports_each_run_from_its_files(tmp_path, capsys):
     assert cli.main(["status", "--runs", str(tmp_path / "nope")]) == 2
 
 
+def test_status_of_a_sampling_run_reads_its_latest_sample_not_its_flow_stage(tmp_path):
+    """Before its first window is judged, a sampling run's status shows its latest sample dump (here mean u 15.5),
+    not the flow stage's last chunk (20 + 64 in the history); once a window judges that sample, the window's."""
+    from bidiseg.dem.run import status
+
+    d = _fake_run(tmp_path, "small_on_top", seed=1)
+    st = json.loads((d / "state.json").read_text())
+    st.update(stage="sample", samples=3, stage_start=600.0)
+    (d / "state.json").write_text(json.dumps(st))
+    row = status(tmp_path)[0]
+    assert row["u"] == pytest.approx(15.5) and row["u_from"] == "sample 2"
+    st["sample_window"] = {"first": 0, "last": 2, "u_last": 99.0, "z_com_last": 40.0, "steady": False, "bound": False}
+    (d / "state.json").write_text(json.dumps(st))
+    row = status(tmp_path)[0]
+    assert row["u"] == 99.0 and "u_from" not in row
+
+
 def test_the_steady_test_passes_a_plateau_and_rejects_a_drift():
     """Steady.plateau (the worker's detector and `bidiseg status`): untested before t_min; a flat history with
     noise passes; the same history with the velocity rising 10 % per window, or the large grains rising

@@ -137,6 +137,8 @@ def _status(a: argparse.Namespace) -> int:
             continue
         t = "-" if r["t"] is None else f"{r['t']:.0f}"
         flow = "" if r["u"] is None else f", mean u {r['u']:.1f}, large-grain COM {r['z_com']:.1f}"
+        if r.get("u_from") and flow:
+            flow += f" ({r['u_from']})"
         steady = "" if r["steady_at"] is None else f", steady at {r['steady_at']:.0f}"
         test = r["steady_test"]
         if test is not None:

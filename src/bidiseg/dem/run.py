@@ -70,7 +70,8 @@ def status(root: Path) -> list[dict]:
         Per run directory, in name order: ``run``, ``tier``, ``stage``, ``t`` (simulated time reached) and
         ``t_bound`` (:func:`expected_time`, its upper bound), ``samples`` of ``n_samples``, ``wall`` (s),
         ``n_atoms``, ``dt``, the last recorded mean down-slope velocity ``u`` and large-grain centre of mass
-        ``z_com`` (box z): a resampling run's latest judged sample, else the flow stage's last chunk,
+        ``z_com`` (box z): a sampling run's latest sample dump (then ``u_from`` names it), else a resampling run's
+        latest judged sample, else the flow stage's last chunk,
         ``steady_at``, ``steady_test`` (the flow stage's steady test now, :meth:`bidiseg.dem.scene.Steady.plateau`,
         or None), ``rate`` (simulated time per wall second so far) and ``t_earliest`` (the earliest time it can
         end: steady at the next test, then its samples), ``resample`` (the scene's) and ``sample_window`` (a
@@ -92,8 +93,24 @@ def status(root: Path) -> list[dict]:
         except (OSError, ValueError, KeyError, TypeError) as err:
             rows.append({"run": d.name, "stage": f"unreadable ({type(err).__name__})"})
             continue
-        rows.append(run_status(d.name, sc, st))
+        rows.append(_latest_sample(d, sc, st, run_status(d.name, sc, st)))
     return rows
+
+
+def _latest_sample(d: Path, sc: Scene, st: dict, row: dict) -> dict:
+    """``row`` with ``u`` and ``z_com`` from a sampling run's latest sample dump when no judged window holds it yet
+    (``u_from`` names it): the state keeps only judged windows' values, so a run's first ``n_samples`` would show
+    its flow stage's last chunk.  Left as it was when that dump cannot be read."""
+    from .products import sample_stats
+
+    n = st.get("samples", 0)
+    if st.get("stage") != "sample" or n == 0 or (st.get("sample_window") or {}).get("last", -1) >= n - 1:
+        return row
+    try:
+        _, u, z = sample_stats(d, sc, [n - 1])
+    except (OSError, ValueError, KeyError):
+        return row
+    return row | {"u": _finite(float(u[0]), row["u"]), "z_com": float(z[0]), "u_from": f"sample {n - 1}"}
 
 
 def inflight_status(src: Path | None = None) -> list[dict]:
