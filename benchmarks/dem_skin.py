@@ -1,14 +1,16 @@
-"""DEM throughput against the neighbour skin, on a flowing deep state, ratios in the same run.
+"""DEM throughput against the neighbour skin and the co-moving frame, on a flowing deep state, ratios in the same run.
 
-``python benchmarks/dem_skin.py [RUN_DIR] [--steps N] [--repeats K] [--skins 0.3 0.45 0.6 0.8]``
+``python benchmarks/dem_skin.py [RUN_DIR] [--steps N] [--repeats K] [--skins 0.3 0.45 0.6 0.8] [--frames 0 0.8]``
 
 RUN_DIR is a run directory in its flow stage (default: the first deep chute checkpoint of data/inflight, unpacked
 into a temporary directory).  Each skin resumes the same restart file, runs N steps of the flow stage and reports
 atom-steps per CPU second of the process (single-threaded LAMMPS: the time it got, whatever else holds the cores)
 and the number of neighbour-list builds (LAMMPS' own count); the skins are interleaved K times and each takes its
 best.  The ratio is against
-:data:`bidiseg.dem.deck.DEFAULT_SKIN`.  The dynamics do not depend on the skin (the lists hold every pair within
-cutoff + skin), only the cost.  Writes results/dem_skin.json.  Needs the DEM extra (LAMMPS).
+:data:`bidiseg.dem.deck.DEFAULT_SKIN` in the lab frame.  Each frame (a fraction of the mean flow velocity, 0 = the
+lab; :data:`bidiseg.dem.deck.CO_MOVING`) is timed at every skin: its steps are the lab frame's, to rounding
+(tests/test_dem.py), only the number of list builds changes.  The dynamics do not depend on the skin (the lists hold
+every pair within cutoff + skin), only the cost.  Writes results/dem_skin.json.  Needs the DEM extra (LAMMPS).
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ def default_run(tmp: Path) -> Path:
     raise SystemExit(f"no deep chute checkpoint in its flow stage in {src}: pass a RUN_DIR")
 
 
-def time_skin(run: Path, skin: float, steps: int, log: Path) -> tuple[float, int]:
-    """CPU time of ``steps`` flow steps from the run's restart with neighbour skin ``skin``, and the list builds."""
+def time_skin(run: Path, skin: float, steps: int, log: Path, frame: float = 0.0) -> tuple[float, int]:
+    """CPU time of ``steps`` flow steps from the run's restart with neighbour skin ``skin``, in the frame moving at
+    ``frame`` times the mean flow velocity (0: the lab), and the list builds."""
     from lammps import lammps
 
     scene = Scene.from_spec(json.loads((run / "scene.json").read_text()))
@@ -55,6 +58,10 @@ def time_skin(run: Path, skin: float, steps: int, log: Path) -> tuple[float, int
             deck.NEIGHBOR_SKIN.clear()
             deck.NEIGHBOR_SKIN.update(old)
         for c in cmds + scene.flow.groups(state["n_base"]) + scene.flow.flow_commands(scene, fresh=False):
+            lmp.command(c)
+        V = frame * float(lmp.extract_variable("vx"))
+        into = scene.flow.frame_commands(scene, V, True) if V > 0 else []
+        for c in into:
             lmp.command(c)
         t0 = time.process_time()
         lmp.command(f"run {steps}")
@@ -71,6 +78,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--skins", type=float, nargs="+", default=[deck.DEFAULT_SKIN, 0.45, 0.6, 0.8])
+    ap.add_argument("--frames", type=float, nargs="+", default=[0.0, 0.8])
     a = ap.parse_args()
     preload_mpi()
     OUT.mkdir(exist_ok=True)
@@ -78,20 +86,23 @@ def main() -> None:
         tmp = Path(tmp)
         run = a.run or default_run(tmp)
         n_atoms = json.loads((run / "state.json").read_text())["n_atoms"]
-        best: dict[float, tuple[float, int]] = {}
+        best: dict[tuple[float, float], tuple[float, int]] = {}
         for _ in range(a.repeats):
-            for skin in a.skins:
-                wall, builds = time_skin(run, skin, a.steps, tmp / "log.lammps")
-                if skin not in best or wall < best[skin][0]:
-                    best[skin] = (wall, builds)
-    base = best.get(deck.DEFAULT_SKIN, best[a.skins[0]])[0]
-    rows = [{"skin": s, "cpu_seconds": w, "neighbor_builds": b, "steps": a.steps,
+            for key in [(s, f) for f in a.frames for s in a.skins]:
+                wall, builds = time_skin(run, *key[:1], a.steps, tmp / "log.lammps", frame=key[1])
+                if key not in best or wall < best[key][0]:
+                    best[key] = (wall, builds)
+    ref = (deck.DEFAULT_SKIN, 0.0) if (deck.DEFAULT_SKIN, 0.0) in best else next(iter(best))
+    base = best[ref][0]
+    rows = [{"skin": s, "frame": f, "cpu_seconds": w, "neighbor_builds": b, "steps": a.steps,
              "M_atom_steps_per_s": n_atoms * a.steps / w / 1e6, "speedup_vs_default": base / w}
-            for s, (w, b) in sorted(best.items())]
+            for (s, f), (w, b) in sorted(best.items())]
     for r in rows:
-        print(f"skin {r['skin']:.2f}: {r['M_atom_steps_per_s']:.3f} M atom-steps per CPU s, {r['neighbor_builds']} builds in "
-              f"{a.steps} steps, x{r['speedup_vs_default']:.2f} against skin {deck.DEFAULT_SKIN}")
-    (OUT / "dem_skin.json").write_text(json.dumps({"run": run.name, "n_atoms": n_atoms, "rows": rows}, indent=1))
+        print(f"skin {r['skin']:.2f}, frame {r['frame']:.2f}: {r['M_atom_steps_per_s']:.3f} M atom-steps per CPU s, "
+              f"{r['neighbor_builds']} builds in {a.steps} steps, x{r['speedup_vs_default']:.2f} against skin "
+              f"{ref[0]} in the lab")
+    out = {"run": run.name, "n_atoms": n_atoms, "baseline": {"skin": ref[0], "frame": ref[1]}, "rows": rows}
+    (OUT / "dem_skin.json").write_text(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

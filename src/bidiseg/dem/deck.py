@@ -29,7 +29,9 @@ DEFAULT_SKIN = 0.3
 #: A tier's own neighbour skin.  Performance only (the lists hold every pair within cutoff + skin whatever it is):
 #: a deep flow's surface moves ~0.08 d^s per step at t_c = 0.04, so skin 0.3 rebuilds the lists every 2 steps
 #: and they take 47 % of the time.  benchmarks/dem_skin.py on the deep R = 6, phibar = 0.5 flow at t = 800
-#: (13,155 grains, mean u 68), per CPU second: skin 0.3 1.37 M atom-steps, 0.45 x1.18, 0.6 x1.25, 0.8 x1.23.
+#: (13,155 grains, mean u 68), per CPU second: skin 0.3 1.37 M atom-steps, 0.45 x1.18, 0.6 x1.25, 0.8 x1.23; again
+#: on the R = 6, phibar = 0.7 large-on-top flow at t = 1520 (26,926 grains; results/dem_skin.json): 0.3 1.01 M,
+#: 0.45 x1.10, 0.6 x1.20, 0.8 x1.15, and in the co-moving frame (:data:`CO_MOVING`) 0.6 is still the best.
 NEIGHBOR_SKIN = {"deep": 0.6}
 
 
@@ -56,7 +58,9 @@ def neighbor_skin(scene: Scene) -> float:
 #: rebuilt when the fastest grain *relative to the frame* has moved skin/2.  The base, at rest in the lab, then moves
 #: too, so the best frame is about half the surface speed, ~0.8 of the mean (a Bagnold profile's mean is 0.6 of its
 #: surface).  Measured on the deep R = 6, phibar = 0.7 large-on-top flow at t = 1520 (26,926 grains, mean u 74),
-#: 1000 steps, CPU seconds: lab 22.7 (250 builds), frame 50 19.5 (166), 60 19.2 (161), 70 19.6 (166):  x1.18.
+#: 1000 steps at skin 0.6, CPU seconds: lab 22.7 (250 builds), frame 50 19.5 (166), 60 19.2 (161), 70 19.6 (166);
+#: benchmarks/dem_skin.py, 0.8 of the mean against the lab: 1.42 against 1.21 M atom-steps per CPU s (151 against
+#: 250 builds), x1.17; at skin 0.3 x1.31, 0.45 x1.25, 0.8 x1.16.
 CO_MOVING = {"deep": 0.8, "paper": 0.8}
 
 
