@@ -142,7 +142,10 @@ class _FakeLammps:
     near_wall = 0.0
 
     def extract_variable(self, name):
-        return {"vx": 5.0, "comL": 10.0, "nearwall": _FakeLammps.near_wall}[name]
+        if name == "nearwall":
+            near = _FakeLammps.near_wall
+            return near() if callable(near) else near
+        return {"vx": 5.0, "comL": 10.0}[name]
 
     def get_natoms(self):
         return 100
@@ -213,8 +216,22 @@ def test_a_co_moving_chute_leaves_its_frame_before_anything_is_kept(fake_worker,
         return
     flow_start = log.index("fix nve flow nve/sphere")
     assert framed == [i for i in runs if i > flow_start]  # every flow and sample chunk, none of the settling
+    assert "frame_wall_exits" not in st
     st2, dumps2, _ = fake_worker(sc, tmp_path / "cut", [3])
     assert st2 == st and dumps2 == dumps
+
+
+def test_a_co_moving_chunk_that_ends_with_a_grain_at_the_wall_is_counted(fake_worker, tmp_path, monkeypatch):
+    """Clear of the wall when each chunk enters the frame, at it when each leaves: every framed chunk is counted
+    (the wall re-created on leaving drops that grain's wall history)."""
+    import itertools
+
+    monkeypatch.setitem(deck.CO_MOVING, "smoke", 0.8)
+    checks = itertools.cycle([0.0, 1.0])
+    monkeypatch.setattr(_FakeLammps, "near_wall", lambda: next(checks))
+    sc = catalogue.chute(3, 0.5, 25, "smoke")
+    st, _, logs = fake_worker(sc, tmp_path / "once")
+    assert st["frame_wall_exits"] == sum(c.startswith("fix frame") for c in logs[0]) > 0
 
 
 def test_a_resumed_run_that_finishes_without_a_step_keeps_its_restart(fake_worker, tmp_path):

@@ -209,6 +209,8 @@ def _status_markdown(rows: list[dict]) -> str:
             continue
         t = "-" if r["t"] is None else f"{r['t']:.0f}"
         flow = "-" if r["u"] is None else f"{r['u']:.1f}, {r['z_com']:.1f} d^s"
+        if r.get("u_from") and r["u"] is not None:
+            flow += f" ({r['u_from']})"
         test = r["steady_test"]
         ts = "-" if test is None else f"{100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), " \
                                       f"{test['dcom_dl']:.2f} d^l (<= {test['com']:g})"

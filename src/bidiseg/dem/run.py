@@ -100,7 +100,8 @@ def status(root: Path) -> list[dict]:
 def _latest_sample(d: Path, sc: Scene, st: dict, row: dict) -> dict:
     """``row`` with ``u`` and ``z_com`` from a sampling run's latest sample dump when no judged window holds it yet
     (``u_from`` names it): the state keeps only judged windows' values, so a run's first ``n_samples`` would show
-    its flow stage's last chunk.  Left as it was when that dump cannot be read."""
+    its flow stage's last chunk.  Left as it was when that dump cannot be read or gives no finite value (and for
+    a checkpoint, :func:`inflight_status`, whose dumps are packed)."""
     from .products import sample_stats
 
     n = st.get("samples", 0)
@@ -110,7 +111,9 @@ def _latest_sample(d: Path, sc: Scene, st: dict, row: dict) -> dict:
         _, u, z = sample_stats(d, sc, [n - 1])
     except (OSError, ValueError, KeyError):
         return row
-    return row | {"u": _finite(float(u[0]), row["u"]), "z_com": float(z[0]), "u_from": f"sample {n - 1}"}
+    if not (np.isfinite(u[0]) and np.isfinite(z[0])):  # a dump without velocities or without large grains
+        return row
+    return row | {"u": float(u[0]), "z_com": float(z[0]), "u_from": f"sample {n - 1}"}
 
 
 def inflight_status(src: Path | None = None) -> list[dict]:

@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..deck import co_moving_fraction, wall_commands
+from ..deck import co_moving_fraction, neighbor_skin, wall_commands
 from ..flow import Flow
-from ..layout import BASE, SAMPLE, SPACETIME, dump_name
+from ..layout import BASE, SAMPLE, SPACETIME, base_file, dump_name
 from ..place import Placement, draw_diameters, lattice, monolayer
 from ..species import Species, sphere_mass
 
@@ -255,7 +255,9 @@ class InclinedPlane(Flow):
             "variable comL equal xcm(flowL,z)",  # large-particle centre of mass height
         ]
         if co_moving_fraction(scene) is not None:  # the flowing grains within reach of the wall (frame_speed)
-            cmds += [f"region nearwall block INF INF INF INF INF {0.6 * scene.particles.R:.10g} units box",
+            pa = scene.particles
+            reach = 0.5 * max(pa.R * (1 + pa.poly_l), 1 + pa.poly_s) + neighbor_skin(scene)  # largest radius + skin
+            cmds += [f"region nearwall block INF INF INF INF INF {reach:.10g} units box",
                      "variable nearwall equal count(flow,nearwall)"]
         return cmds
 
@@ -264,7 +266,8 @@ class InclinedPlane(Flow):
     def frame_speed(worker: Worker) -> float:
         """The speed of the frame the next chunk steps in: ``deck.CO_MOVING`` of the mean flow velocity, or 0 (the
         lab frame) for other tiers, before the flow moves down-slope, and while a flowing grain is within reach of
-        the wall at z = 0 (the wall is re-created to move with the frame, which would drop that contact's history).
+        the wall at z = 0 (its largest radius plus the skin: the wall is re-created to move with the frame, which
+        would drop that contact's history; :meth:`run_chunk` counts the chunks that end with one there).
 
         Parameters
         ----------
@@ -291,6 +294,7 @@ class InclinedPlane(Flow):
         Parameters
         ----------
         scene : Scene
+            The run (its contact law renders the wall).
         V : float
             The frame speed (> 0).
         enter : bool
@@ -308,20 +312,33 @@ class InclinedPlane(Flow):
                            f"fix frame base move linear {-V:.17g} 0 0 units box"]
         return cmds + [wall, "unfix frame", "velocity base set 0 0 0 units box"]
 
-    def run_chunk(self, worker: Worker, run, *args) -> float:
-        """``run(*args)`` (the worker's ``run_for`` or ``run_toward``) in the co-moving frame (:meth:`frame_speed`),
-        back in the lab frame after it: restarts, dumps and the measured velocity are always the lab frame's.
+    def run_chunk(self, worker: Worker, step, *args) -> float:
+        """``step(*args)`` in the co-moving frame (:meth:`frame_speed`), back in the lab frame after it: restarts,
+        dumps and the measured velocity are always the lab frame's.  A chunk that ends with a flowing grain within
+        reach of the wall (so the wall re-created on leaving drops its history) is counted in the state's
+        ``frame_wall_exits``.
+
+        Parameters
+        ----------
+        worker : bidiseg.dem.worker.Worker
+            The running worker, in the lab frame.
+        step : callable
+            The worker's ``run_for`` or ``run_toward``.
+        *args
+            Its arguments.
 
         Returns
         -------
         float
-            The wall time ``run`` returned.
+            The wall time ``step`` returned.
         """
         V = self.frame_speed(worker)
         if V > 0:
             worker.cmds(self.frame_commands(worker.scene, V, True))
-        wall = run(*args)
+        wall = step(*args)
         if V > 0:
+            if float(worker.lmp.extract_variable("nearwall")) > 0:
+                worker.state["frame_wall_exits"] = worker.state.get("frame_wall_exits", 0) + 1
             worker.cmds(self.frame_commands(worker.scene, V, False))
         return wall
 
@@ -364,7 +381,8 @@ class InclinedPlane(Flow):
                 st["stage"], st["stage_start"] = "sample", t
             w.save()
             w.progress(wall, n_flow * w.last_steps)
-        w.dump(BASE, "base", False)
+        if not base_file(w.dir).exists():  # once: in the co-moving frame the base's x drifts from chunk to chunk
+            w.dump(BASE, "base", False)
         while st["stage"] == "sample":
             if self.sampled_enough(w):  # judged on resuming too: a run adopted into resampling may be done
                 st["stage"] = "done"
