@@ -11,6 +11,7 @@ from bidiseg import data
 from bidiseg.dem import catalogue, checks, deck, engine, products
 from bidiseg.dem.run import regenerate, run_dir
 from bidiseg.dem.scene import Contact
+from bidiseg.dem.species import Species
 
 pytestmark = pytest.mark.dem
 
@@ -152,6 +153,36 @@ def test_the_co_moving_frame_steps_the_lab_frames_flow(smoke_r3):
     lab_base = [c for c in both[1] if not c.startswith(("unfix frame", "velocity base"))]
     null, _, _ = _flow_from_restart(sc, d, steps, (resting_base, lab_base))
     assert np.abs(null["v"] - lab["v"]).max() > 1e-3 * np.abs(lab["v"]).max()
+
+
+def test_the_co_moving_frame_counts_the_grains_at_the_wall_not_those_on_the_base(smoke_r3, monkeypatch):
+    """``nearwall`` (frame_speed refuses the frame while it is > 0) counts every flowing grain whose bottom is within
+    the skin of the wall at z = 0, and none whose bottom is a small radius higher (e.g. resting on the base): a small
+    grain moved to 1 d^s above the wall is not counted, moved to 0.2 d^s it is."""
+    from lammps import lammps
+
+    sc, d, _ = smoke_r3
+    monkeypatch.setitem(deck.CO_MOVING, "smoke", 0.8)
+    st = json.loads((d / "state.json").read_text())
+    skin, nb = deck.neighbor_skin(sc), st["n_base"]
+    lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        lmp.commands_list(deck.setup_commands(sc, None, str(d / "restart.bin")) + sc.flow.groups(nb) +
+                          sc.flow.flow_commands(sc, fresh=False))
+        n = lmp.get_natoms()
+        ids, typ = (np.array(lmp.numpy.extract_atom(k)[:n]) for k in ("id", "type"))
+        small = int(ids[(ids > nb) & (typ == Species.SMALL)].min())
+        counts = []
+        for lift in (None, 1.0, 0.2):  # as it is; a small grain's bottom moved to 1.0, then 0.2 d^s above the wall
+            if lift is not None:
+                lmp.command(f"set atom {small} z $(radius[{small}]+{lift})")
+            z, r = np.array(lmp.numpy.extract_atom("x")[:n])[:, 2], np.array(lmp.numpy.extract_atom("radius")[:n])
+            bottom = (z - r)[ids > nb]
+            counts.append(lmp.extract_variable("nearwall"))
+            assert np.sum(bottom < skin) <= counts[-1] <= np.sum(bottom < skin + 0.1 * sc.particles.R), (lift, counts)
+        assert counts[1] == counts[0] and counts[2] == counts[0] + 1
+    finally:
+        lmp.close()
 
 
 def test_kill_mid_run_then_resume_and_finish(tmp_path):

@@ -254,11 +254,12 @@ class InclinedPlane(Flow):
             "variable vx equal vcm(flow,x)",  # mass-weighted mean down-slope velocity of the flowing grains
             "variable comL equal xcm(flowL,z)",  # large-particle centre of mass height
         ]
-        if co_moving_fraction(scene) is not None:  # the flowing grains within reach of the wall (frame_speed)
-            pa = scene.particles
-            reach = 0.5 * max(pa.R * (1 + pa.poly_l), 1 + pa.poly_s) + neighbor_skin(scene)  # largest radius + skin
-            cmds += [f"region nearwall block INF INF INF INF INF {reach:.10g} units box",
-                     "variable nearwall equal count(flow,nearwall)"]
+        if co_moving_fraction(scene) is not None:  # flowing grains whose bottom is within the skin of the wall
+            pa, skin = scene.particles, neighbor_skin(scene)
+            reach_s, reach_l = 0.5 * (1 + pa.poly_s) + skin, 0.5 * pa.R * (1 + pa.poly_l) + skin  # largest radii
+            cmds += [f"region nearwallS block INF INF INF INF INF {reach_s:.10g} units box",
+                     f"region nearwallL block INF INF INF INF INF {reach_l:.10g} units box",
+                     "variable nearwall equal count(flow,nearwallS)+count(flowL,nearwallL)"]
         return cmds
 
     # -- the co-moving frame (performance only: deck.CO_MOVING) --
@@ -266,8 +267,9 @@ class InclinedPlane(Flow):
     def frame_speed(worker: Worker) -> float:
         """The speed of the frame the next chunk steps in: ``deck.CO_MOVING`` of the mean flow velocity, or 0 (the
         lab frame) for other tiers, before the flow moves down-slope, and while a flowing grain is within reach of
-        the wall at z = 0 (its largest radius plus the skin: the wall is re-created to move with the frame, which
-        would drop that contact's history; :meth:`run_chunk` counts the chunks that end with one there).
+        the wall at z = 0 (its centre below its species' largest radius plus the skin; a small grain resting on the
+        base is not: the wall is re-created to move with the frame, which would drop that contact's history;
+        :meth:`run_chunk` counts the chunks that end with one there).
 
         Parameters
         ----------
