@@ -89,7 +89,7 @@ def main() -> None:
         best: dict[tuple[float, float], tuple[float, int]] = {}
         for _ in range(a.repeats):
             for key in [(s, f) for f in a.frames for s in a.skins]:
-                wall, builds = time_skin(run, *key[:1], a.steps, tmp / "log.lammps", frame=key[1])
+                wall, builds = time_skin(run, key[0], a.steps, tmp / "log.lammps", frame=key[1])
                 if key not in best or wall < best[key][0]:
                     best[key] = (wall, builds)
     ref = (deck.DEFAULT_SKIN, 0.0) if (deck.DEFAULT_SKIN, 0.0) in best else next(iter(best))

@@ -98,10 +98,10 @@ def test_same_spec_same_seed_gives_identical_output(smoke_r3, tmp_path):
 def _flow_from_restart(sc, d, steps, frame):
     """The run's flow stage resumed from its restart, the box replicated 2 x 2 laterally, for ``steps`` steps in the
     lab frame or through ``frame`` (the commands into a frame and back); per-atom x, v, omega by id, the box and the
-    mean velocity.  Replicated, because in the smoke box itself (2 d^l wide: a large grain has two images of another
-    within its neighbour cutoff) the trajectory depends on where the periodic boundary is and when the lists are
-    rebuilt: skin 0.45 against 0.3, both in the lab frame, differ by |dv| 9e-3 after 30 steps.  Not so at 2 x 2,
-    nor in the deep box (3 d^l): the frame against the lab there, 400 steps, |dv| 3e-11 (session 21)."""
+    mean velocity.  Replicated, because in the smoke box itself (2 d^l wide) the trajectory depends on when the
+    lists are rebuilt (mechanism not established): skin 0.45 against 0.3, both in the lab frame, differ by |dv| 9e-3
+    after 30 steps (9e-15 after 15).  Not so at 2 x 2 (this test), nor on the deep R = 6 restarts (3 x 2 and 3 x 3
+    d^l): the frame against the lab, 400 steps, |dv| 3e-11 (session 21)."""
     from lammps import lammps
 
     st = json.loads((d / "state.json").read_text())

@@ -200,7 +200,7 @@ def test_an_interrupted_run_resumes_to_the_same_end(fake_worker, tmp_path, make)
 def test_a_co_moving_chute_leaves_its_frame_before_anything_is_kept(fake_worker, tmp_path, monkeypatch, near_wall):
     """A tier with a co-moving frame (deck.CO_MOVING) steps every flow and sample chunk in it and returns to the lab
     frame before each restart, dump and measurement; none while a flowing grain is within reach of the wall; the
-    interrupted run still ends as the uninterrupted one, and each launch records the frame."""
+    interrupted run still ends as the uninterrupted one."""
     monkeypatch.setitem(deck.CO_MOVING, "smoke", 0.8)
     monkeypatch.setattr(_FakeLammps, "near_wall", near_wall)
     sc = catalogue.chute(3, 0.5, 25, "smoke")

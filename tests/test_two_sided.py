@@ -483,6 +483,11 @@ def test_status_of_a_sampling_run_reads_its_latest_sample_not_its_flow_stage(tmp
     (d / "state.json").write_text(json.dumps(st))
     row = status(tmp_path)[0]
     assert row["u"] == 99.0 and "u_from" not in row
+    from bidiseg.cli import _status_markdown
+
+    row["sample_window"].update(last=9, u_drift=0.075, u_noise=0.001, com_drift=-0.1, com_noise=0.3)  # held by its u
+    line = _status_markdown([row]).splitlines()[-1]
+    assert "drift\\|" in line and line.replace("\\|", "").count("|") == 10  # nine cells, none split
 
 
 def test_the_steady_test_passes_a_plateau_and_rejects_a_drift():

@@ -215,7 +215,7 @@ def _status_markdown(rows: list[dict]) -> str:
         ts = "-" if test is None else f"{100 * test['dv_rel']:.1f} % (<= {100 * test['rel_velocity']:g}), " \
                                       f"{test['dcom_dl']:.2f} d^l (<= {test['com']:g})"
         if r.get("sample_window") is not None:
-            ts = _window_text(r)
+            ts = _window_text(r).replace("|", "\\|")  # "|drift|" would end the table's cell
         work = "-" if not (r["t"] and r.get("n_atoms") and r.get("dt")) else f"{r['n_atoms'] * r['t'] / r['dt'] / 1e9:.1f}"
         out.append(f"| `{r['run'].rsplit('-', 2)[0]}` | {r['tier']} | {r['stage']} | {t} (<= {r['t_bound']:.0f}) | "
                    f"{r['samples']} of {r['n_samples']} | {r['wall']:,.0f} | {work} | {flow} | {ts} |")
