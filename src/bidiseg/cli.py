@@ -373,6 +373,28 @@ def _species_count(frames: list, name: str, types: list[int]) -> str:
     return f"{name} (type{'s' if len(types) > 1 else ''} {' '.join(map(str, types))}) {n:.6g}"
 
 
+def _image_report(frames: list, most: int = 20) -> tuple[dict, str | None]:
+    """Contacts through two periodic images of one grain in up to ``most`` frames (evenly spaced): the record
+    for the dataset, and a warning line when there are any (:mod:`bidiseg.contacts`)."""
+    import numpy as np
+
+    from . import dumps
+
+    picks = sorted({int(k) for k in np.linspace(0, len(frames) - 1, min(most, len(frames)))})
+    got = [(frames[k].timestep, dumps.image_contacts(frames[k])) for k in picks]
+    got = [(t, c) for t, c in got if c is not None]
+    if not got:
+        return {"checked_frames": 0, "note": "not checked: a tilted box or no periodic axis"}, None
+    contacts, double = sum(c.contacts for _, c in got), sum(c.n_double for _, c in got)
+    rec = {"checked_frames": len(got), "contacts": contacts, "double_image": double,
+           "timesteps": [t for t, _ in got]}
+    if not double:
+        return rec, None
+    return rec, (f"warning: {double} of {contacts} contacts in {len(got)} frame(s) touch two periodic images of one "
+                 "grain (a periodic side is shorter than twice the largest diameter): LAMMPS carries one contact "
+                 "history for both (bidiseg.contacts), so their tangential forces were wrong")
+
+
 def _cg(a: argparse.Namespace) -> int:
     import math
 
@@ -391,7 +413,9 @@ def _cg(a: argparse.Namespace) -> int:
     if a.c is not None and a.dz >= a.c:
         raise UserError(f"--dz {a.dz:g} must be smaller than --c {a.c:g}")
     ds = dumps.coarse_grain(frames, tuple(a.large_types), tuple(a.base_types), a.c, a.dz)
+    images, warning = _image_report(frames)
     ds.attrs.update(
+        double_image_contacts=json.dumps(images),
         source="user", inputs=json.dumps(inputs), theta=a.theta, bidiseg_version=__version__,
         large_types=json.dumps(a.large_types), base_types=json.dumps(a.base_types),
         history="bidiseg cg " + " ".join(sys.argv[2:] if a.argv is None else a.argv[1:]),
@@ -413,6 +437,8 @@ def _cg(a: argparse.Namespace) -> int:
     print(f"c = {at['c']:.4g} d^s{' (0.8 d^l)' if a.c is None else ''}, dz = {a.dz:g} d^s; z = 0 at the {at['z_origin']}")
     print(f"h = {float(ds.h[0]):.4g} d^s; phibar = {float(ds.phibar[0]):.4f} (depth average 4.11; "
           f"small volume / total volume {at['phibar_volume']:.4f})")
+    if warning:
+        print(warning)
     print(f"wrote {out}")
     return 0
 

@@ -47,7 +47,7 @@ from .dem.species import Species
 
 __all__ = ["Box", "Frame", "DumpError", "read", "iter_frames", "positions", "diameters", "COORDINATE_SETS",
            "coarse_grain", "check_types", "check_columns", "types_present", "base_top", "depth_average",
-           "TypeSelectionError", "SURFACE_PHI", "BASE_OFFSET_DL", "BASE_PERCENTILE"]
+           "TypeSelectionError", "SURFACE_PHI", "BASE_OFFSET_DL", "BASE_PERCENTILE", "image_contacts"]
 
 #: the coordinate column triples a dump can carry, in the order they are preferred
 COORDINATE_SETS = (("x", "y", "z"), ("xu", "yu", "zu"), ("xs", "ys", "zs"), ("xsu", "ysu", "zsu"))
@@ -354,6 +354,31 @@ def diameters(frame: Frame) -> NDArray[np.float64]:
     raise DumpError(f"{frame.source}, timestep {frame.timestep}: no 'diameter' or 'radius' column "
                     f"(the frame has {' '.join(frame.columns)})")
 
+
+
+def image_contacts(frame: Frame):
+    """The frame's contacts, and those through two periodic images of one grain (:mod:`bidiseg.contacts`:
+    LAMMPS shares one contact history between them).
+
+    Parameters
+    ----------
+    frame : Frame
+        One frame of a dump with positions and diameters (or radii); every grain counts, a frozen base too.
+
+    Returns
+    -------
+    bidiseg.contacts.ImageContacts or None
+        None when it cannot be checked: a tilted (Lees-Edwards) box, or no periodic axis.  Periodic axes are
+        those whose boundary flag is ``pp``.
+    """
+    from .contacts import image_contacts as count
+
+    flags = frame.box.boundary.split()
+    periodic = [k for k, f in enumerate(flags[:3]) if f == "pp"]
+    if frame.box.triclinic or not periodic:
+        return None
+    order = periodic + [k for k in range(3) if k not in periodic]
+    return count(positions(frame)[:, order], diameters(frame), frame.box.lengths[periodic])
 
 # --- from dumps to a steady profile (Appendix B) --------------------------------------------------------------
 

@@ -7,7 +7,7 @@ import json
 import xarray as xr
 
 __all__ = ["Shown", "banner_model", "provenance", "banner", "plot_model_vs_dem", "render_snapshot", "hue_shift_bands",
-           "verdicts", "deep_tier"]
+           "verdicts", "deep_tier", "history_exposed"]
 
 
 class Shown(str):
@@ -97,6 +97,58 @@ def _leaves(x) -> list:
     return [] if x is None else [x]
 
 
+def _scene_names(ds: xr.Dataset) -> list[str]:
+    """The scene names in a dataset's ``scene`` attribute (one ``name-key``, or JSON mapping them, nested)."""
+    raw = ds.attrs.get("scene")
+    if not isinstance(raw, str):
+        return []
+    try:
+        tree = json.loads(raw)
+    except ValueError:
+        tree = raw
+    found, stack = [], [tree]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, dict):
+            stack += list(item.values())
+        elif isinstance(item, list):
+            stack += item
+        elif isinstance(item, str):
+            found.append(item.rsplit("-", 1)[0])
+    return sorted(set(found))
+
+
+def history_exposed(ds: xr.Dataset) -> list[str]:
+    """The regenerated runs of ``ds`` whose box has a periodic side shorter than twice the largest grain diameter,
+    where LAMMPS shares one contact history between two images (:mod:`bidiseg.contacts`).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A dataset of the archive (its ``tier`` and ``scene`` attributes are read).
+
+    Returns
+    -------
+    list of str
+        Scene names, sorted; empty for the paper's archive and for scenes the tier's catalogue does not hold.
+    """
+    if ds.attrs.get("source") == "zenodo":
+        return []
+    from .contacts import exposed_sides
+    from .dem import catalogue
+
+    try:
+        cat = catalogue.catalogue(str(ds.attrs.get("tier")))
+    except ValueError:
+        return []
+    out = []
+    for name in _scene_names(ds):
+        sc = cat.get(name)
+        if sc is not None and exposed_sides(sc.flow.box(sc.particles.R), sc.particles.R * (1 + sc.particles.poly_l)):
+            out.append(name)
+    return out
+
+
 def banner(*datasets: xr.Dataset):
     """Where a page's data came from: one line naming the source, the details (scenes, deck hashes, steady
     times) in a collapsed dropdown.
@@ -122,6 +174,11 @@ def banner(*datasets: xr.Dataset):
     # the book built from the paper's record (BIDISEG_SOURCE): what the record lacks is said outside the dropdown
     lacking = sorted({ds.attrs["not_in_paper_record"] for ds in datasets if ds.attrs.get("not_in_paper_record")})
     warn = "".join(f"\n\n> **Not the paper's data:** {why}; regenerated data is shown in its place." for why in lacking)
+    exposed = sorted({n for ds in datasets for n in history_exposed(ds)})
+    if exposed:
+        warn += (f"\n\n> **Contact history.** {len(exposed)} of the runs shown ran in a box with a side shorter than twice "
+                 "the largest grain diameter, where LAMMPS gives a grain touching two images of another one shared "
+                 "contact history (What DEM accuracy costs: contacts through two periodic images).")
     return _md(f"**Provenance.** Data {'; '.join(sources)}.{warn}\n\n<details><summary>Provenance of each dataset "
                f"(scenes, LAMMPS, deck hashes)</summary>\n\n{body}\n\n</details>")
 

@@ -1,0 +1,114 @@
+"""How many contacts of the stored runs go through two periodic images of one grain (bidiseg.contacts).
+
+``python benchmarks/double_images.py``
+
+Not a timing: a measurement of the stored configurations, for the "What DEM accuracy costs" page.  LAMMPS carries a
+contact's history over by the partner's atom ID at each neighbour-list rebuild, so a grain touching two images of
+another gets one history for both contacts (tests/test_contacts.py).  Counted here, per run, over its stored
+frames, every grain included (a frozen base too): all contacts, the double-image ones, and the contacts between two
+large grains (diameter above sqrt(R) d^s), where all the double-image ones were found.
+
+Sources: the mini tier's particle snapshots (data/mini/snapshots_R*_theta25.nc, one frame each, R = 6 phibar 0.4
+ten), and the deep runs' sample dumps kept in the repository: data/setaside (samples before the window of a
+resampled run) and data/inflight (checkpoints), up to ten sample dumps per run, with its base.  Writes
+results/double_images.json.
+"""
+
+from __future__ import annotations
+
+import json
+import tarfile
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from bidiseg import contacts, dumps
+from bidiseg.data import archive_root
+
+OUT = Path(__file__).parent / "results"
+MAX_FRAMES = 10
+#: the large grains' diameter spread of the mini chutes (bidiseg.dem.scene.ParticleSet.poly_l)
+POLY_L = 0.1
+
+
+def count(frames: list[tuple[np.ndarray, np.ndarray]], lengths: tuple[float, float], R: float) -> dict:
+    """Totals over frames of (positions, diameters) in a chute box periodic in x and y."""
+    tot = {"frames": len(frames), "contacts": 0, "double_image": 0, "large_large": 0}
+    big = np.sqrt(R)
+    for x, d in frames:
+        got = contacts.image_contacts(x, d, lengths)
+        tot["contacts"] += got.contacts
+        tot["double_image"] += got.n_double
+        large = d > big
+        if large.sum() > 1:
+            tot["large_large"] += contacts.image_contacts(x[large], d[large], lengths).contacts
+    return tot
+
+
+def mini_snapshots(root: Path) -> list[dict]:
+    out = []
+    for path in sorted((root / "mini").glob("snapshots_R*_theta25.nc")):
+        with xr.open_dataset(path) as ds:
+            R, L = float(ds.attrs["R"]), (float(ds.attrs["Lx"]), float(ds.attrs["Ly"]))
+            frames = [(np.c_[ds.x[k], ds.y[k], ds.z[k]].astype(float), ds.d[k].values.astype(float))
+                      for k in range(min(MAX_FRAMES, ds.sizes["frame"]))]
+            scene = ds.attrs["scene"]
+        out.append({"source": f"data/mini/{path.name}", "tier": "mini", "scene": scene, "R": R,
+                    "box_dl": [round(v / R, 6) for v in L], "exposed_sides": contacts.exposed_sides(L, (1 + POLY_L) * R),
+                    **count(frames, L, R)})
+    return out
+
+
+def _read_bytes(text: bytes):
+    """The frames of a dump held in memory (the reader takes a path)."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile(suffix=".txt") as fh:
+        fh.write(text)
+        fh.flush()
+        return dumps.read(fh.name)
+
+
+def deep_dumps(root: Path) -> list[dict]:
+    out = []
+    for folder in ("setaside", "inflight"):
+        for path in sorted((root / folder).glob("chute_*-deep-*.tar.xz")):
+            blobs = {}
+            with tarfile.open(path) as tar:  # one pass: seeking back in an xz stream decompresses it again
+                for member in tar:
+                    if member.name == "scene.json" or member.name.startswith("dumps/"):
+                        blobs[member.name] = tar.extractfile(member).read()
+            samples = sorted(n for n in blobs if n.startswith("dumps/sample_"))[:MAX_FRAMES]
+            if not samples:
+                continue
+            scene = json.loads(blobs["scene.json"])
+            base = _read_bytes(blobs["dumps/base.txt"])[0]
+            frames = []
+            for name in samples:
+                fr = _read_bytes(blobs[name])[0]
+                frames.append((np.r_[dumps.positions(fr), dumps.positions(base)],
+                               np.r_[dumps.diameters(fr), dumps.diameters(base)]))
+                L = tuple(float(v) for v in fr.box.lengths[:2])
+            R = float(scene["particles"]["R"])
+            d_max = R * (1 + scene["particles"]["poly_l"])
+            out.append({"source": f"data/{folder}/{path.name}", "tier": "deep", "scene": path.name[:-len(".tar.xz")],
+                        "R": R, "box_dl": [round(v / R, 6) for v in L],
+                        "exposed_sides": contacts.exposed_sides(L, d_max),
+                        "samples": [n.split("/")[-1] for n in samples], **count(frames, L, R)})
+    return out
+
+
+def main() -> None:
+    root = archive_root()
+    runs = mini_snapshots(root) + deep_dumps(root)
+    for r in runs:
+        share = r["double_image"] / r["large_large"] if r["large_large"] else float("nan")
+        print(f"{r['scene'][:52]:52s} box {r['box_dl']} d^l: {r['frames']} frames, {r['contacts']} contacts, "
+              f"{r['double_image']} double-image, of {r['large_large']} large-large ({share:.1%})")
+    OUT.mkdir(exist_ok=True)
+    (OUT / "double_images.json").write_text(json.dumps({"runs": runs, "max_frames": MAX_FRAMES}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
