@@ -42,13 +42,38 @@ def test_two_grain_ring_touches_two_images_and_the_three_grain_null_does_not():
     assert null.contacts == 3 and null.n_double == 0
 
 
-def test_the_boundary_is_twice_the_largest_diameter():
-    """Two grains of d = 1.1 in a row: a side of 2.2 = history_safe_side(1.1) is safe (they just touch, r = r_i +
-    r_j is not an overlap), 2.19 is not."""
+def test_the_boundary_is_twice_the_largest_contact_distance():
+    """Two grains of d = 1.1 on a side of 2.2 = history_safe_side(1.1): 1.05 apart one way they overlap, 1.15 the
+    other they do not (one contact, no double); on 2.19 with the grains evenly spaced both images overlap."""
     assert contacts.history_safe_side(1.1) == pytest.approx(2.2)
-    assert contacts.image_contacts(*ring(2, spacing=1.1, d=1.1)).n_double == 0
+    x = np.array([[5.0, 0.5, 5.0], [5.0, 1.55, 5.0]])
+    once = contacts.image_contacts(x, np.full(2, 1.1), (10.0, 2.2))
+    assert once.contacts == 1 and once.n_double == 0
     assert contacts.image_contacts(*ring(2, spacing=1.095, d=1.1)).n_double == 1
     assert contacts.exposed_sides([10.0, 2.19], 1.1) == [1] and contacts.exposed_sides([10.0, 2.2], 1.1) == []
+
+
+def test_largest_contact_is_two_large_grains_or_with_an_intruder_small_and_large():
+    assert contacts.largest_contact(3, 0.1, 0.1) == pytest.approx(3.3)
+    assert contacts.largest_contact(3.6, 0.1, 0.1, intruder=True) == pytest.approx((1.1 + 3.96) / 2)
+
+
+def test_pairs_of_two_frozen_grains_are_left_out_and_a_frozen_partner_counts():
+    x, d, L = ring(2)
+    both = contacts.image_contacts(x, d, L, frozen=[True, True])
+    assert both.contacts == 0 and both.n_double == 0
+    assert contacts.image_contacts(x, d, L, frozen=[True, False]).n_double == 1
+    with pytest.raises(ValueError, match="frozen must have shape"):
+        contacts.image_contacts(x, d, L, frozen=[True])
+
+
+def test_a_position_that_wraps_onto_the_box_edge_is_kept_in_the_box():
+    """-1e-17 % 6 rounds to 6.0 itself, outside [0, 6): the grain is put at 0, the ring still found."""
+    x, d, L = ring(2, spacing=3.0, d=3.15)
+    x[0, 1] = -1e-17
+    assert (-1e-17) % 6.0 == 6.0
+    got = contacts.image_contacts(x + [0, 0, 0], d, L)
+    assert got.contacts == 1
 
 
 @pytest.mark.parametrize("P, L", [(2, (4.0, 1.6)), (3, (1.5, 1.8, 3.0))])
@@ -80,19 +105,25 @@ def test_matches_brute_force_images_on_a_dense_random_bidisperse_pack(P, L):
 def test_bad_input_is_refused_naming_the_argument(args, msg):
     with pytest.raises(ValueError, match=msg):
         contacts.image_contacts(*args)
-    with pytest.raises(ValueError, match="d_max"):
+
+
+def test_a_contact_distance_must_be_positive():
+    with pytest.raises(ValueError, match="reach"):
         contacts.history_safe_side(0.0)
 
 
 def test_which_catalogue_boxes_are_exposed():
     """A box two large diameters wide is exposed (mini at R = 3 and 6, the deep R = 3 phibar 0.5 and R = 6 0.5
-    boxes); the deep R = 3 0.9 (4 x 4 d^l) and R = 6 0.7 (3 x 3) boxes and the paper's (12 x 8) are not."""
+    boxes); the deep R = 3 0.9 (4 x 4 d^l) and R = 6 0.7 (3 x 3) boxes, the paper's (12 x 8) and a mini intruder's
+    (one large grain: the largest contact is small-large) are not."""
     def sides(R, phibar, tier):
         sc = catalogue.chute(R, phibar, 25, tier)
-        return contacts.exposed_sides(sc.flow.box(R), R * (1 + sc.particles.poly_l))
+        p = sc.particles
+        return contacts.exposed_sides(sc.flow.box(R), contacts.largest_contact(R, p.poly_l, p.poly_s, p.intruder))
     assert sides(3, 0.5, "mini") == [1] and sides(6, 0.5, "mini") == [1]
     assert sides(3, 0.5, "deep") == [1] and sides(6, 0.5, "deep") == [1]
     assert sides(3, 0.9, "deep") == [] and sides(6, 0.7, "deep") == [] and sides(6, 0.5, "paper") == []
+    assert sides(3.6, None, "mini") == [] and sides(4.8, None, "mini") == []
 
 
 ROW = ["id", "type", "diameter", "x", "y", "z"]
@@ -117,20 +148,24 @@ def test_dump_frames_are_checked_on_their_periodic_axes(tmp_path):
 def test_cg_warns_on_double_image_contacts_and_records_the_count(tmp_path):
     """The synthetic layered flow of the user-data tests (d^l = 1, monodisperse: safe in its 3 x 3 box) has no
     double-image contact: no warning, a count of 0.  Squeezed to a y side of 1.9 < 2 d^l it has some: the
-    warning, and the count the brute-force enumeration gives."""
+    warning, and the count the brute-force enumeration gives (its base grains, d^s = 0.5, cannot pair so).  At
+    0.95, shorter than a large grain, the check cannot run: recorded as not checked, the coarse-graining done."""
     frames, _ = layered(frames=2)
-    for Ly in (3.0, 1.9):
+    for Ly in (3.0, 1.9, 0.95):
         rows = [[(i, t, d, x, y % Ly, z) for (i, t, d, x, y, z) in fr] for fr in frames]
         box = [(0.0, 3.0), (0.0, Ly), (0.0, 20.0)]
         path = write(tmp_path / f"layers{Ly}.dump", [dump_text(100 * (k + 1), box, ROW, r) for k, r in enumerate(rows)])
-        expect = 0
-        for r in rows:
-            a = np.asarray(r, float)
-            expect += len(brute(a[:, 3:6], a[:, 2], np.array([3.0, Ly]))[1])
         out = tmp_path / f"layers{Ly}.nc"
         code, stdout, err = run("cg", path, "--out", out, "--base-types", "3")
         assert code == 0, err
         rec = json.loads(data.read_dataset(out, "profiles").attrs["double_image_contacts"])
+        if Ly < 1.0:  # a side shorter than a large grain: not checked, and the coarse-graining goes on
+            assert rec["checked_frames"] == 0 and "must each exceed" in rec["note"]
+            continue
+        expect = 0
+        for r in rows:
+            a = np.asarray(r, float)
+            expect += len(brute(a[:, 3:6], a[:, 2], np.array([3.0, Ly]))[1])
         assert rec["checked_frames"] == 2 and rec["double_image"] == expect
         assert (expect > 0) == (Ly < 2.0)  # the squeezed flow has them, the null none
         assert ("touch two periodic images" in stdout) == (expect > 0)
@@ -167,8 +202,8 @@ def _ring_in_lammps(n: int, every: int, steps: int = 400) -> np.ndarray:
 
 def test_lammps_carries_history_by_partner_tag():
     """The premise of this module, in the pinned LAMMPS: with contacts through two images of one grain (a 2-grain
-    ring), rebuilding the lists every step instead of never changes the velocities by O(0.1) after 400 steps
-    (measured 0.16); the null, a 3-grain ring (each contact a distinct pair), agrees to 1e-12 (measured 0)."""
+    ring), rebuilding the lists every step instead of never changes the velocities and spins by O(0.1) after 400
+    steps (measured 0.16); the null, a 3-grain ring (each contact a distinct pair), agrees to 1e-12 (measured 0)."""
     pytest.importorskip("lammps")
     assert np.abs(_ring_in_lammps(2, 1) - _ring_in_lammps(2, 100000)).max() > 1e-2
     assert np.abs(_ring_in_lammps(3, 1) - _ring_in_lammps(3, 100000)).max() < 1e-12

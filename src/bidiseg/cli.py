@@ -373,26 +373,40 @@ def _species_count(frames: list, name: str, types: list[int]) -> str:
     return f"{name} (type{'s' if len(types) > 1 else ''} {' '.join(map(str, types))}) {n:.6g}"
 
 
-def _image_report(frames: list, most: int = 20) -> tuple[dict, str | None]:
-    """Contacts through two periodic images of one grain in up to ``most`` frames (evenly spaced): the record
-    for the dataset, and a warning line when there are any (:mod:`bidiseg.contacts`)."""
+def _image_report(frames: list, base_types: tuple[int, ...], most: int = 20) -> tuple[dict, str | None]:
+    """Contacts through two periodic images of one grain in up to ``most`` frames (evenly spaced), pairs of two
+    base grains left out: the record for the dataset, and a warning line when there are any (:mod:`bidiseg.contacts`).
+    A frame that cannot be checked (a tilted box, no periodic axis, a side not longer than a grain) is recorded as
+    such; it never stops the coarse-graining."""
     import numpy as np
 
     from . import dumps
 
     picks = sorted({int(k) for k in np.linspace(0, len(frames) - 1, min(most, len(frames)))})
-    got = [(frames[k].timestep, dumps.image_contacts(frames[k])) for k in picks]
-    got = [(t, c) for t, c in got if c is not None]
+    got, skipped = [], []
+    for k in picks:
+        fr = frames[k]
+        try:
+            c = dumps.image_contacts(fr, frozen=np.isin(fr["type"], base_types) if "type" in fr else None)
+        except ValueError as err:
+            c, why = None, str(err)
+        else:
+            why = "a tilted box or no periodic axis"
+        if c is None:
+            skipped.append(why)
+        else:
+            got.append((fr.timestep, c))
     if not got:
-        return {"checked_frames": 0, "note": "not checked: a tilted box or no periodic axis"}, None
+        return {"checked_frames": 0, "note": f"not checked: {skipped[0]}"}, None
     contacts, double = sum(c.contacts for _, c in got), sum(c.n_double for _, c in got)
     rec = {"checked_frames": len(got), "contacts": contacts, "double_image": double,
            "timesteps": [t for t, _ in got]}
     if not double:
         return rec, None
     return rec, (f"warning: {double} of {contacts} contacts in {len(got)} frame(s) touch two periodic images of one "
-                 "grain (a periodic side is shorter than twice the largest diameter): LAMMPS carries one contact "
-                 "history for both (bidiseg.contacts), so their tangential forces were wrong")
+                 "grain (a periodic side is shorter than twice the largest contact distance): if these dumps come "
+                 "from LAMMPS with a history contact law (e.g. tangential linear_history), both contacts carried "
+                 "one history, so their tangential forces were wrong (bidiseg.contacts)")
 
 
 def _cg(a: argparse.Namespace) -> int:
@@ -413,7 +427,7 @@ def _cg(a: argparse.Namespace) -> int:
     if a.c is not None and a.dz >= a.c:
         raise UserError(f"--dz {a.dz:g} must be smaller than --c {a.c:g}")
     ds = dumps.coarse_grain(frames, tuple(a.large_types), tuple(a.base_types), a.c, a.dz)
-    images, warning = _image_report(frames)
+    images, warning = _image_report(frames, tuple(a.base_types))
     ds.attrs.update(
         double_image_contacts=json.dumps(images),
         source="user", inputs=json.dumps(inputs), theta=a.theta, bidiseg_version=__version__,

@@ -37,6 +37,7 @@ import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -44,6 +45,9 @@ from numpy.typing import NDArray
 
 from . import paper
 from .dem.species import Species
+
+if TYPE_CHECKING:
+    from .contacts import ImageContacts
 
 __all__ = ["Box", "Frame", "DumpError", "read", "iter_frames", "positions", "diameters", "COORDINATE_SETS",
            "coarse_grain", "check_types", "check_columns", "types_present", "base_top", "depth_average",
@@ -355,21 +359,27 @@ def diameters(frame: Frame) -> NDArray[np.float64]:
                     f"(the frame has {' '.join(frame.columns)})")
 
 
-
-def image_contacts(frame: Frame):
+def image_contacts(frame: Frame, frozen: NDArray[np.bool_] | None = None) -> ImageContacts | None:
     """The frame's contacts, and those through two periodic images of one grain (:mod:`bidiseg.contacts`:
     LAMMPS shares one contact history between them).
 
     Parameters
     ----------
     frame : Frame
-        One frame of a dump with positions and diameters (or radii); every grain counts, a frozen base too.
+        One frame of a dump with positions and diameters (or radii).
+    frozen : ndarray of bool, shape (N,), optional
+        The grains of a frozen base: pairs of two are left out (LAMMPS does not compute them).
 
     Returns
     -------
     bidiseg.contacts.ImageContacts or None
         None when it cannot be checked: a tilted (Lees-Edwards) box, or no periodic axis.  Periodic axes are
         those whose boundary flag is ``pp``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`bidiseg.contacts.image_contacts` (a periodic side not longer than the largest contact distance).
     """
     from .contacts import image_contacts as count
 
@@ -378,7 +388,8 @@ def image_contacts(frame: Frame):
     if frame.box.triclinic or not periodic:
         return None
     order = periodic + [k for k in range(3) if k not in periodic]
-    return count(positions(frame)[:, order], diameters(frame), frame.box.lengths[periodic])
+    return count(positions(frame)[:, order], diameters(frame), frame.box.lengths[periodic], frozen)
+
 
 # --- from dumps to a steady profile (Appendix B) --------------------------------------------------------------
 

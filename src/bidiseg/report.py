@@ -119,8 +119,11 @@ def _scene_names(ds: xr.Dataset) -> list[str]:
 
 
 def history_exposed(ds: xr.Dataset) -> list[str]:
-    """The regenerated runs of ``ds`` whose box has a periodic side shorter than twice the largest grain diameter,
-    where LAMMPS shares one contact history between two images (:mod:`bidiseg.contacts`).
+    """The regenerated runs of ``ds`` whose box has a periodic side shorter than twice the largest contact distance
+    their grains can have, where LAMMPS shares one contact history between two images (:mod:`bidiseg.contacts`).
+
+    Each run's box is its scene's in the tier's catalogue, looked up by name: the box is part of the scene key,
+    and the keys are frozen (tests/test_keys_and_archive.py), so a name keeps the box its runs had.
 
     Parameters
     ----------
@@ -132,19 +135,20 @@ def history_exposed(ds: xr.Dataset) -> list[str]:
     list of str
         Scene names, sorted; empty for the paper's archive and for scenes the tier's catalogue does not hold.
     """
-    if ds.attrs.get("source") == "zenodo":
-        return []
-    from .contacts import exposed_sides
+    from .contacts import exposed_sides, largest_contact
     from .dem import catalogue
 
-    try:
-        cat = catalogue.catalogue(str(ds.attrs.get("tier")))
-    except ValueError:
+    tier = ds.attrs.get("tier")
+    if ds.attrs.get("source") == "zenodo" or tier not in catalogue.TIERS:
         return []
+    cat = catalogue.catalogue(str(tier))
     out = []
     for name in _scene_names(ds):
         sc = cat.get(name)
-        if sc is not None and exposed_sides(sc.flow.box(sc.particles.R), sc.particles.R * (1 + sc.particles.poly_l)):
+        if sc is None:
+            continue
+        p = sc.particles
+        if exposed_sides(sc.flow.box(p.R), largest_contact(p.R, p.poly_l, p.poly_s, p.intruder)):
             out.append(name)
     return out
 
@@ -176,9 +180,10 @@ def banner(*datasets: xr.Dataset):
     warn = "".join(f"\n\n> **Not the paper's data:** {why}; regenerated data is shown in its place." for why in lacking)
     exposed = sorted({n for ds in datasets for n in history_exposed(ds)})
     if exposed:
-        warn += (f"\n\n> **Contact history.** {len(exposed)} of the runs shown ran in a box with a side shorter than twice "
-                 "the largest grain diameter, where LAMMPS gives a grain touching two images of another one shared "
-                 "contact history (What DEM accuracy costs: contacts through two periodic images).")
+        warn += (f"\n\n> **Contact history.** {len(exposed)} of the runs shown ("
+                 + ", ".join(f"`{n}`" for n in exposed) + ") ran in a box with a side shorter than twice the largest "
+                 "contact distance, where LAMMPS gives a grain touching two images of another one shared contact "
+                 "history (What DEM accuracy costs: contacts through two periodic images).")
     return _md(f"**Provenance.** Data {'; '.join(sources)}.{warn}\n\n<details><summary>Provenance of each dataset "
                f"(scenes, LAMMPS, deck hashes)</summary>\n\n{body}\n\n</details>")
 
