@@ -166,7 +166,7 @@ def test_cg_warns_on_double_image_contacts_and_records_the_count(tmp_path):
         for r in rows:
             a = np.asarray(r, float)
             expect += len(brute(a[:, 3:6], a[:, 2], np.array([3.0, Ly]))[1])
-        assert rec["checked_frames"] == 2 and rec["double_image"] == expect
+        assert rec["checked_frames"] == 2 and rec["not_checked_frames"] == 0 and rec["double_image"] == expect
         assert (expect > 0) == (Ly < 2.0)  # the squeezed flow has them, the null none
         assert ("touch two periodic images" in stdout) == (expect > 0)
 

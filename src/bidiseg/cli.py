@@ -400,7 +400,7 @@ def _image_report(frames: list, base_types: tuple[int, ...], most: int = 20) -> 
         return {"checked_frames": 0, "note": f"not checked: {skipped[0]}"}, None
     contacts, double = sum(c.contacts for _, c in got), sum(c.n_double for _, c in got)
     rec = {"checked_frames": len(got), "contacts": contacts, "double_image": double,
-           "timesteps": [t for t, _ in got]}
+           "timesteps": [t for t, _ in got], "not_checked_frames": len(skipped)}
     if not double:
         return rec, None
     return rec, (f"warning: {double} of {contacts} contacts in {len(got)} frame(s) touch two periodic images of one "
