@@ -97,7 +97,7 @@ class ImageContacts:
     ----------
     contacts : int
         Overlapping pairs (i, j), counted once per pair of grains (pairs of two frozen grains left out).
-    double : NDArray[np.int64], shape (k, 2)
+    double : ndarray of int, shape (k, 2)
         The pairs (i < j) where i overlaps two or more images of j: their contact history is shared.
     """
 
@@ -106,7 +106,7 @@ class ImageContacts:
 
     @property
     def n_double(self) -> int:
-        """The number of pairs in :attr:`double`."""
+        """The number of pairs in ``double``."""
         return len(self.double)
 
     @property
