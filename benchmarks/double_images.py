@@ -117,7 +117,17 @@ def main() -> None:
               f"{r['double_image']} double-image ({r['double_image_with_base']} with a base grain, "
               f"{r['double_image_large_large']} large-large), of {r['large_large']} large-large ({share:.1%})")
     OUT.mkdir(exist_ok=True)
-    (OUT / "double_images.json").write_text(json.dumps({"runs": runs, "max_frames": MAX_FRAMES}, indent=1) + "\n")
+    import time
+
+    from bidiseg import __version__
+
+    meta = {"made_by": "benchmarks/double_images.py", "bidiseg_version": __version__,
+            "made": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "note": "a count over stored configurations of regenerated runs (bidiseg, LAMMPS), not the paper's data; "
+                    "each run names its source file and, for deep runs, the samples counted"}
+    tmp = OUT / "double_images.json.tmp"
+    tmp.write_text(json.dumps({**meta, "runs": runs, "max_frames": MAX_FRAMES}, indent=1) + "\n")
+    tmp.replace(OUT / "double_images.json")
 
 
 if __name__ == "__main__":

@@ -117,9 +117,7 @@ def test_which_catalogue_boxes_are_exposed():
     boxes); the deep R = 3 0.9 (4 x 4 d^l) and R = 6 0.7 (3 x 3) boxes, the paper's (12 x 8) and a mini intruder's
     (one large grain: the largest contact is small-large) are not."""
     def sides(R, phibar, tier):
-        sc = catalogue.chute(R, phibar, 25, tier)
-        p = sc.particles
-        return contacts.exposed_sides(sc.flow.box(R), contacts.largest_contact(R, p.poly_l, p.poly_s, p.intruder))
+        return catalogue.chute(R, phibar, 25, tier).history_exposed_sides()
     assert sides(3, 0.5, "mini") == [1] and sides(6, 0.5, "mini") == [1]
     assert sides(3, 0.5, "deep") == [1] and sides(6, 0.5, "deep") == [1]
     assert sides(3, 0.9, "deep") == [] and sides(6, 0.7, "deep") == [] and sides(6, 0.5, "paper") == []

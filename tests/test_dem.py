@@ -99,9 +99,10 @@ def _flow_from_restart(sc, d, steps, frame):
     """The run's flow stage resumed from its restart, the box replicated 2 x 2 laterally, for ``steps`` steps in the
     lab frame or through ``frame`` (the commands into a frame and back); per-atom x, v, omega by id, the box and the
     mean velocity.  Replicated, because in the smoke box itself (2 d^l wide) the trajectory depends on when the
-    lists are rebuilt (mechanism not established): skin 0.45 against 0.3, both in the lab frame, differ by |dv| 9e-3
-    after 30 steps (9e-15 after 15).  Not so at 2 x 2 (this test), nor on the deep R = 6 restarts (3 x 2 and 3 x 3
-    d^l): the frame against the lab, 400 steps, |dv| 3e-11 (session 21)."""
+    lists are rebuilt (consistent with tests/test_contacts.py: two large grains there can touch through two images,
+    whose shared contact history LAMMPS re-imposes at each rebuild; not checked grain by grain): skin 0.45 against
+    0.3, both in the lab frame, differ by |dv| 9e-3 after 30 steps (9e-15 after 15).  Not so at 2 x 2 (this test),
+    nor on the deep R = 6 restarts (3 x 2 and 3 x 3 d^l): the frame against the lab, 400 steps, |dv| 3e-11 (session 21)."""
     from lammps import lammps
 
     st = json.loads((d / "state.json").read_text())

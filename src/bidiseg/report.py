@@ -98,24 +98,10 @@ def _leaves(x) -> list:
 
 
 def _scene_names(ds: xr.Dataset) -> list[str]:
-    """The scene names in a dataset's ``scene`` attribute (one ``name-key``, or JSON mapping them, nested)."""
+    """The scene names in a dataset's ``scene`` attribute (``name-key``, per phibar, or per phibar and start)."""
     raw = ds.attrs.get("scene")
-    if not isinstance(raw, str):
-        return []
-    try:
-        tree = json.loads(raw)
-    except ValueError:
-        tree = raw
-    found, stack = [], [tree]
-    while stack:
-        item = stack.pop()
-        if isinstance(item, dict):
-            stack += list(item.values())
-        elif isinstance(item, list):
-            stack += item
-        elif isinstance(item, str):
-            found.append(item.rsplit("-", 1)[0])
-    return sorted(set(found))
+    scenes = json.loads(raw) if str(raw).startswith("{") else raw
+    return sorted({str(v).rsplit("-", 1)[0] for v in _leaves(scenes)})
 
 
 def history_exposed(ds: xr.Dataset) -> list[str]:
@@ -135,22 +121,13 @@ def history_exposed(ds: xr.Dataset) -> list[str]:
     list of str
         Scene names, sorted; empty for the paper's archive and for scenes the tier's catalogue does not hold.
     """
-    from .contacts import exposed_sides, largest_contact
     from .dem import catalogue
 
     tier = ds.attrs.get("tier")
     if ds.attrs.get("source") == "zenodo" or tier not in catalogue.TIERS:
         return []
     cat = catalogue.catalogue(str(tier))
-    out = []
-    for name in _scene_names(ds):
-        sc = cat.get(name)
-        if sc is None:
-            continue
-        p = sc.particles
-        if exposed_sides(sc.flow.box(p.R), largest_contact(p.R, p.poly_l, p.poly_s, p.intruder)):
-            out.append(name)
-    return out
+    return [n for n in _scene_names(ds) if n in cat and cat[n].history_exposed_sides()]
 
 
 def banner(*datasets: xr.Dataset):

@@ -295,6 +295,20 @@ class Scene:
         (:class:`Steady`); not part of the key."""
         return self.steady.t_max + max(self.outputs.n_samples, self.steady.min_samples) * self.outputs.sample_every
 
+    def history_exposed_sides(self) -> list[int]:
+        """The periodic sides of this run's box shorter than twice the largest contact distance its grains can have,
+        where LAMMPS shares one contact history between two images (:mod:`bidiseg.contacts`).
+
+        Returns
+        -------
+        list of int
+            Axis indices (0 = x, 1 = y, 2 = z); empty when no contact can go through two images.
+        """
+        from ..contacts import exposed_sides, largest_contact
+
+        p = self.particles
+        return exposed_sides(self.flow.box(p.R), largest_contact(p.R, p.poly_l, p.poly_s, p.intruder))
+
     def key(self) -> str:
         """The content key: the first 16 hex digits of the sha256 of the canonical spec JSON."""
         blob = json.dumps(self.spec(), sort_keys=True, separators=(",", ":"))
