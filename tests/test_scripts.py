@@ -189,3 +189,72 @@ def test_gather_null_the_same_inputs_without_a_fault_pack(gs, tmp_path, monkeypa
     _run_dir(runs, RUN, {"sample_001.txt": _dump(2000)})
     _main(gs, monkeypatch, RUN, "bbbb", "--runs", str(runs))
     assert sorted(_packed(gs)) == sorted([*_meta(), "dumps/base.txt", "dumps/sample_000.txt", "dumps/sample_001.txt"])
+
+
+# --- pair_look.py -----------------------------------------------------------------------------------------------
+
+def _pair_look():
+    spec = importlib.util.spec_from_file_location("pair_look", SCRIPTS / "pair_look.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _sampling(tmp_path, lift_first: float):
+    """A large-on-top start still sampling, 12 samples: its first two from a state with the large grains lifted by
+    ``lift_first`` d^s, its latest ten from the mixed state of the synthetic finished runs."""
+    from test_two_sided import _fake_run
+
+    d = _fake_run(tmp_path / "run", "large_on_top", seed=2)
+    early = _fake_run(tmp_path / "early", "large_on_top", seed=3, large_lift=lift_first)
+    dumps = d / "dumps"
+    for k in range(9, -1, -1):
+        (dumps / f"sample_{k:03d}.txt").rename(dumps / f"sample_{k + 2:03d}.txt")
+    for k in range(2):
+        shutil.copy2(early / "dumps" / f"sample_{k:03d}.txt", dumps / f"sample_{k:03d}.txt")
+    st = json.loads((d / "state.json").read_text())
+    (d / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=12)))
+    return d
+
+
+@pytest.mark.parametrize("lift_first", [0.0, 30.0])
+def test_pair_look_judges_a_sampling_start_on_its_latest_window_and_leaves_it_running(tmp_path, lift_first):
+    """The start still sampling is judged on samples 2-11, so its two lifted early samples never count: the pair
+    is certified whatever they held (the lifted case fails if the copy took the first ten, or all twelve), and the
+    certificate equals the archive's on the same ten dumps.  The run directory is only read."""
+    from test_two_sided import _fake_run
+
+    from bidiseg.dem import products
+
+    pl = _pair_look()
+    sot = _fake_run(tmp_path / "sot", "small_on_top", seed=1)
+    lot = _sampling(tmp_path, lift_first)
+    before = {p.name: p.read_bytes() for p in [lot / "state.json", *sorted((lot / "dumps").iterdir())]}
+    r = pl.look(lot, sot)
+    assert r["certificate"]["certified"], r["certificate"]
+    assert r["starts"]["large_on_top"]["window"] == (2, 11) and r["starts"]["small_on_top"]["window"] == (0, 9)
+    assert before == {p.name: p.read_bytes() for p in [lot / "state.json", *sorted((lot / "dumps").iterdir())]}
+    ref = tmp_path / "ref"
+    shutil.copytree(lot, ref / lot.name)
+    st = json.loads((lot / "state.json").read_text())
+    (ref / lot.name / "state.json").write_text(json.dumps(dict(st, stage="done", sample_window={"first": 2})))
+    want = json.loads(products.two_sided_series([ref / lot.name, sot]).attrs["steady_certificate"])["0.5"]
+    assert r["certificate"] == want
+    assert "certified True" in pl.report(r)
+
+
+def test_pair_look_refuses_a_pair_that_disagrees_and_a_start_without_a_window(tmp_path):
+    """The null: a large-on-top start whose latest samples keep its large grains 30 d^s up is not certified (chi
+    far above its bound); a start with fewer samples than its window is refused by name."""
+    from test_two_sided import _fake_run
+
+    pl = _pair_look()
+    sot = _fake_run(tmp_path / "sot", "small_on_top", seed=1)
+    lifted = _fake_run(tmp_path / "lifted", "large_on_top", seed=2, large_lift=30.0)
+    st = json.loads((lifted / "state.json").read_text())
+    (lifted / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=10)))
+    r = pl.look(lifted, sot)
+    assert not r["certificate"]["certified"] and r["certificate"]["chi"] > 2 * r["certificate"]["k_sigma"]
+    (lifted / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=9)))
+    with pytest.raises(SystemExit, match=f"{lifted.name}: stage 'sample', 9 samples"):
+        pl.look(lifted, sot)
