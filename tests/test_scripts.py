@@ -16,6 +16,7 @@ import sys
 import tarfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SCRIPTS = Path(__file__).parents[1] / "scripts"
@@ -258,3 +259,42 @@ def test_pair_look_refuses_a_pair_that_disagrees_and_a_start_without_a_window(tm
     (lifted / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=9)))
     with pytest.raises(SystemExit, match=f"{lifted.name}: stage 'sample', 9 samples"):
         pl.look(lifted, sot)
+
+
+
+def _layered(d: Path, planes: list[float]) -> None:
+    """Put a synthetic run's large grains on the planes ``planes`` (d^s), in turn, each sample."""
+    for f in sorted((d / "dumps").glob("sample_*.txt")):
+        head, rows = f.read_text().split("vx vy vz\n")
+        out = []
+        for i, row in enumerate(rows.splitlines()):
+            v = row.split()
+            if v[1] == "2":
+                v[5] = f"{planes[i % len(planes)]:.5f}"
+            out.append(" ".join(v))
+        f.write_text(head + "vx vy vz\n" + "\n".join(out) + "\n")
+
+
+def test_pair_look_finds_the_layers_of_a_start_whose_large_grains_lie_in_planes(tmp_path):
+    """§3.1 layers per start: large grains on planes 4 d^s apart (within d^l to 1.5 d^l at R = 3) are found there,
+    in the start that has them; the other start's are its own (the package's §3.1 reading of its window; the
+    synthetic mix is dilute, so its fine profile has minima that pass the criteria, and they are not the planes)."""
+    from test_two_sided import _fake_run
+
+    from bidiseg import layers
+    from bidiseg.dem import products
+
+    pl = _pair_look()
+    sot = _fake_run(tmp_path / "sot", "small_on_top", seed=1)
+    lot = _fake_run(tmp_path / "lot", "large_on_top", seed=2)
+    planes = [20.0, 24.0, 28.0, 32.0]
+    _layered(lot, planes)
+    r = pl.look(lot, sot)
+    found = r["starts"]["large_on_top"]["layers"]
+    assert len(found) == len(planes) and np.allclose(found, np.array(planes) - 1.0, atol=0.3), found  # base top z 1
+    one = products.series([sot])
+    own = layers.of_steady_run(products.cgscan([sot]), one, 0.5).z
+    assert r["starts"]["small_on_top"]["layers"] == own.tolist()
+    assert not any(np.allclose(own[k:k + len(planes)], np.array(planes) - 1.0, atol=0.3)
+                   for k in range(len(own) - len(planes) + 1))
+    assert "4 layers at z 19.0" in pl.report(r)
