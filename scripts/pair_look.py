@@ -4,13 +4,13 @@
 
 RUN and PARTNER are the two starts' run directories (small on top and large on top of one scene), either finished or
 still sampling.  A start still sampling is judged on its latest ``n_samples`` samples, as if its window ended at its
-last sample: its scene, state and provenance, its base dump and those sample dumps are copied to a temporary
-directory marked finished (the run directory is only read; the worker keeps running).  A finished start keeps its own
+last sample (:func:`bidiseg.dem.run.as_if_stopped`: a copy in a temporary directory, marked finished; the run
+directory is only read and the worker keeps running).  A finished start keeps its own
 window.  The pair then goes through the archive's own code, :func:`bidiseg.dem.products.two_sided_series`, and the
 script prints its ``steady_certificate`` (each start's segregation-rate test, chi, max |delta phi^s|, the noise,
-``certified``), each start's flow quality, surface phase (:func:`bidiseg.phase.surface_phase`) and §3.1 large-grain
-layers (:func:`bidiseg.layers.of_steady_run`, on the fine profile of its ``cgscan``, as figures 12 and 19 find them),
-and where along z their mean profiles differ most.
+``certified``), each start's flow quality and rate test (:func:`bidiseg.steadiness.certificate_rows`), surface phase
+(:func:`bidiseg.phase.surface_phase`) and §3.1 large-grain layers (:func:`bidiseg.layers.classify`: its fine,
+c = 0.2 d^s, time-averaged profile against its broad one), and where along z their time-averaged samples differ most.
 
 A hand measurement for the sessions' notes, not a product: the window it judges is not the one the worker will stop
 on, and a pair that disagrees now may still agree later (both starts are sampled on,
@@ -20,84 +20,79 @@ on, and a pair that disagrees now may still agree later (both starts are sampled
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from bidiseg import layers, phase, steadiness
+from bidiseg import coarse, layers, paper, phase, steadiness
 from bidiseg.dem import products
-from bidiseg.dem.layout import SAMPLE, base_file, dump_file, dump_files
-from bidiseg.dem.scene import Scene
-
-META = ("scene.json", "provenance.json")
-
-
-def as_if_stopped(run_dir: Path, into: Path) -> Path:
-    """``run_dir`` itself when finished; else a copy under ``into`` holding what its products would read had it stopped
-    at its last sample, with its latest ``n_samples`` samples as the window."""
-    st = json.loads((run_dir / "state.json").read_text())
-    if st.get("stage") == "done":
-        return run_dir
-    n = Scene.from_spec(json.loads((run_dir / "scene.json").read_text())).outputs.n_samples
-    taken = int(st.get("samples", 0))
-    if st.get("stage") != "sample" or taken < n:
-        raise SystemExit(f"{run_dir.name}: stage {st.get('stage')!r}, {taken} samples: a start needs {n} samples "
-                         "to be looked at")
-    d = into / run_dir.name
-    (d / "dumps").mkdir(parents=True)
-    for name in META:
-        shutil.copy2(run_dir / name, d / name)
-    shutil.copy2(base_file(run_dir), base_file(d))
-    first = taken - n
-    for i in range(first, taken):
-        shutil.copy2(dump_file(run_dir, SAMPLE, i), dump_file(d, SAMPLE, i))
-    st["stage"] = "done"
-    st["sample_window"] = dict(st.get("sample_window") or {}, first=first, last=taken - 1)
-    (d / "state.json").write_text(json.dumps(st))
-    return d
+from bidiseg.dem.layout import SAMPLE, dump_files
+from bidiseg.dem.run import as_if_stopped
 
 
 def look(run: Path, partner: Path) -> dict:
-    """The pair's certificate and per-start numbers, as :func:`bidiseg.dem.products.two_sided_series` gives them.
+    """The pair's certificate and per-start numbers, as :func:`bidiseg.dem.products.two_sided_series` and
+    :func:`bidiseg.steadiness.certificate_rows` give them.
 
     Returns
     -------
     dict
         ``phibar``, ``certificate`` (the series' ``steady_certificate`` of that phibar), ``starts`` (initial
-        condition -> ``h``, ``bulk_Phi``, ``slip``, ``n_large``, ``surface``, ``window`` (first and last sample),
-        ``layers`` (the heights of its §3.1 layers, d^s)) and
-        ``largest`` (the height of the largest |delta phi^s| between the starts' mean profiles, and the two values
-        there).
+        condition -> its :func:`~bidiseg.steadiness.certificate_rows` row, with ``surface``, ``window`` (first and
+        last sample) and ``layers`` (the heights of its §3.1 layers, d^s)) and ``largest`` (the height where the
+        starts' time-averaged per-sample phi^s differ most, as the certificate compares them, and the two values).
+
+    Raises
+    ------
+    SystemExit
+        If a start cannot be read as if stopped, or the two runs are not the two starts of one phibar.
     """
     with tempfile.TemporaryDirectory() as tmp:
-        dirs = [as_if_stopped(Path(r), Path(tmp)) for r in (run, partner)]
-        windows = {products.run_info(d)[0].flow.initial_condition: _window(d) for d in dirs}
+        try:
+            dirs = [as_if_stopped(Path(r), Path(tmp)) for r in (run, partner)]
+        except ValueError as err:
+            raise SystemExit(str(err)) from None
+        infos = {products.run_info(d)[0].flow.initial_condition: d for d in dirs}
+        if len(infos) != 2:
+            raise SystemExit(f"not a pair: both runs start {sorted(infos)}")
         ds = products.two_sided_series(dirs)
-        found = {products.run_info(d)[0].flow.initial_condition: _layers(d) for d in dirs}
-    if ds.sizes["phibar"] != 1 or len(windows) != 2:
-        raise SystemExit(f"not a pair: phibar {ds.phibar.values.tolist()}, starts {sorted(windows)}")
+        if ds.sizes["phibar"] != 1:
+            raise SystemExit(f"not a pair: phibar {ds.phibar.values.tolist()}")
+        fine = {ic: _fine(d) for ic, d in infos.items()}
+        windows = {ic: _window(d) for ic, d in infos.items()}
     one = ds.isel(phibar=0)
-    pb = float(one.phibar)
+    pb, R = float(one.phibar), float(ds.attrs["R"])
+    z = one.z.values
     starts = {}
-    for ic in windows:
-        s = one.sel(initial_condition=ic)
-        starts[ic] = {k: float(s[f"{k}_ic"]) for k in ("h", "bulk_Phi", "slip", "n_large")}
-        starts[ic].update(surface=phase.surface_phase(s.phi_s_ic.values), window=windows[ic], layers=found[ic])
-    diff = np.abs(one.phi_s_ic.sel(initial_condition="large_on_top").values
-                  - one.phi_s_ic.sel(initial_condition="small_on_top").values)
+    for row in steadiness.certificate_rows(ds):
+        ic = row["start"]
+        broad = one.phi_s_ic.sel(initial_condition=ic).values
+        zf, pf = fine[ic]
+        n = min(len(zf), len(z))
+        if not np.allclose(zf[:n], z[:n]):
+            raise RuntimeError("the fine and broad profiles are not on one z grid")
+        pf = np.where(z[:n] <= row["h"], pf[:n], np.nan)  # below the free surface, as the cgscan's fine profile
+        found = layers.classify(z[:n], pf, broad[:n], d_l=R).z
+        starts[ic] = row | {"surface": phase.surface_phase(broad), "window": windows[ic],
+                            "layers": [float(v) for v in found]}
+    with warnings.catch_warnings():  # heights above a start's surface have no sample
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = {ic: np.nanmean(one.phi_s_samples.sel(initial_condition=ic).values, axis=0) for ic in starts}
+    diff = np.abs(mean["large_on_top"] - mean["small_on_top"])
     k = int(np.nanargmax(diff))
-    largest = {"z": float(one.z[k]), **{ic: float(one.phi_s_ic.sel(initial_condition=ic)[k]) for ic in windows}}
+    largest = {"z": float(z[k]), **{ic: float(m[k]) for ic, m in mean.items()}}
     cert = json.loads(ds.attrs["steady_certificate"])[f"{pb:g}"]
     return {"phibar": pb, "certificate": cert, "starts": starts, "largest": largest}
 
 
-def _layers(d: Path) -> list[float]:
-    """Heights (d^s above the base top) of a finished run's §3.1 large-grain layers in its window."""
-    one = products.series([d])
-    return [float(z) for z in layers.of_steady_run(products.cgscan([d]), one, float(one.phibar[0])).z]
+def _fine(d: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(z, phi^s) of a finished run's window time-averaged at the fine width c = 0.2 d^s, as
+    :func:`bidiseg.dem.products.cgscan` averages it."""
+    sp = products.sampled_profiles(d, c=paper.C_FINE)
+    return np.asarray(sp["z"]), coarse.time_average(sp["profiles"]).phi_s
 
 
 def _window(d: Path) -> tuple[int, int]:
@@ -111,18 +106,16 @@ def _window(d: Path) -> tuple[int, int]:
 def report(r: dict) -> str:
     """:func:`look` in words."""
     c = r["certificate"]
-    lines = [f"phibar {r['phibar']:g}: certified {c['certified']}; chi {c.get('chi', float('nan')):.2f} "
+    lines = [f"phibar {r['phibar']:g}: certified {c['certified']}; chi {c.get('chi', np.nan):.2f} "
              f"(<= {c.get('k_sigma', steadiness.K_SIGMA):g}), max |delta phi^s| {c.get('max_abs_delta_phi_s', np.nan):.3f}, "
              f"noise {c.get('noise', np.nan):.4f}"]
     for ic, s in r["starts"].items():
-        rt = c.get("rate_tests", {}).get(ic, {})
-        lines.append(f"  {ic}: samples {s['window'][0]}-{s['window'][1]}; rate test steady {rt.get('steady')} "
-                     f"(mean u {100 * rt.get('u_drift', np.nan):+.1f} %, large COM {rt.get('com_drift', np.nan):+.2f} "
-                     f"+- {rt.get('com_noise', np.nan):.2f} d^s); h {s['h']:.1f} d^s, bulk Phi {s['bulk_Phi']:.3f}, "
-                     f"slip {s['slip']:.3f}, {s['n_large']:.0f} large grains, {s['surface']} surface; "
-                     + _layer_text(s["layers"]))
+        lines.append(f"  {ic}: samples {s['window'][0]}-{s['window'][1]}; rate test {s['rate_test']} "
+                     f"(mean u {s['u_drift_%']:+.1f} %, large COM {s['com_drift']:+.2f} d^s, 99 % half-width "
+                     f"{s['com_99']:.2f}); h {s['h']:.1f} d^s, bulk Phi {s['bulk_Phi']:.3f}, slip {s['slip']:.3f}, "
+                     f"{s['n_large']:.0f} large grains, {s['surface']} surface; " + _layer_text(s["layers"]))
     g = r["largest"]
-    lines.append(f"  largest |delta phi^s| at z {g['z']:.1f} d^s: " + ", ".join(
+    lines.append(f"  largest difference of the samples' mean phi^s at z {g['z']:.1f} d^s: " + ", ".join(
         f"{ic} {v:.3f}" for ic, v in g.items() if ic != "z"))
     return "\n".join(lines)
 

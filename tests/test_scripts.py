@@ -230,11 +230,11 @@ def test_pair_look_judges_a_sampling_start_on_its_latest_window_and_leaves_it_ru
     pl = _pair_look()
     sot = _fake_run(tmp_path / "sot", "small_on_top", seed=1)
     lot = _sampling(tmp_path, lift_first)
-    before = {p.name: p.read_bytes() for p in [lot / "state.json", *sorted((lot / "dumps").iterdir())]}
+    before = {p: p.read_bytes() for d in (lot, sot) for p in sorted(d.rglob("*")) if p.is_file()}
     r = pl.look(lot, sot)
     assert r["certificate"]["certified"], r["certificate"]
     assert r["starts"]["large_on_top"]["window"] == (2, 11) and r["starts"]["small_on_top"]["window"] == (0, 9)
-    assert before == {p.name: p.read_bytes() for p in [lot / "state.json", *sorted((lot / "dumps").iterdir())]}
+    assert before == {p: p.read_bytes() for d in (lot, sot) for p in sorted(d.rglob("*")) if p.is_file()}
     ref = tmp_path / "ref"
     shutil.copytree(lot, ref / lot.name)
     st = json.loads((lot / "state.json").read_text())
@@ -256,9 +256,12 @@ def test_pair_look_refuses_a_pair_that_disagrees_and_a_start_without_a_window(tm
     (lifted / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=10)))
     r = pl.look(lifted, sot)
     assert not r["certificate"]["certified"] and r["certificate"]["chi"] > 2 * r["certificate"]["k_sigma"]
-    (lifted / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=9)))
-    with pytest.raises(SystemExit, match=f"{lifted.name}: stage 'sample', 9 samples"):
-        pl.look(lifted, sot)
+    for stage, n in (("sample", 9), ("flow", 10)):
+        (lifted / "state.json").write_text(json.dumps(dict(st, stage=stage, samples=n)))
+        with pytest.raises(SystemExit, match=f"{lifted.name}: stage '{stage}', {n} samples"):
+            pl.look(lifted, sot)
+    with pytest.raises(SystemExit, match="not a pair: both runs start"):
+        pl.look(sot, sot)
 
 
 
@@ -294,7 +297,7 @@ def test_pair_look_finds_the_layers_of_a_start_whose_large_grains_lie_in_planes(
     assert len(found) == len(planes) and np.allclose(found, np.array(planes) - 1.0, atol=0.3), found  # base top z 1
     one = products.series([sot])
     own = layers.of_steady_run(products.cgscan([sot]), one, 0.5).z
-    assert r["starts"]["small_on_top"]["layers"] == own.tolist()
+    assert len(own) > 0 and r["starts"]["small_on_top"]["layers"] == own.tolist()
     assert not any(np.allclose(own[k:k + len(planes)], np.array(planes) - 1.0, atol=0.3)
                    for k in range(len(own) - len(planes) + 1))
     assert "4 layers at z 19.0" in pl.report(r)

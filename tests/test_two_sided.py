@@ -602,3 +602,33 @@ def test_a_deep_series_with_one_start_finished_is_two_sided_and_not_certified(tm
     assert list(ds.initial_condition.values) == list(products.INITIAL_CONDITIONS)
     cert = _cert(ds)
     assert not cert["certified"] and "one initial condition" in cert["reason"]
+
+
+def test_as_if_stopped_copies_the_latest_window_of_a_start_still_sampling(tmp_path):
+    """run.as_if_stopped: a finished run is returned as is; a start still sampling is copied with its latest
+    n_samples dumps only, marked finished with them as its window, and its directory is left as it was; a start in
+    its flow stage, or with fewer samples than a window, is refused by name."""
+    from bidiseg.dem.run import as_if_stopped
+
+    done = _fake_run(tmp_path / "a", "small_on_top", seed=1)
+    assert as_if_stopped(done, tmp_path / "copies") == done
+    d = _fake_run(tmp_path / "b", "large_on_top", seed=2)
+    dumps = d / "dumps"
+    for k in range(N_SAMPLES - 1, -1, -1):  # two more samples in front: 12, of which the latest 10 are 2-11
+        (dumps / f"sample_{k:03d}.txt").rename(dumps / f"sample_{k + 2:03d}.txt")
+    for k in range(2):
+        (dumps / f"sample_{k:03d}.txt").write_text((dumps / "sample_002.txt").read_text())
+    st = json.loads((d / "state.json").read_text())
+    (d / "state.json").write_text(json.dumps(dict(st, stage="sample", samples=12)))
+    before = {p: p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+    c = as_if_stopped(d, tmp_path / "copies")
+    assert c == tmp_path / "copies" / d.name
+    assert sorted(p.name for p in (c / "dumps").iterdir()) == ["base.txt"] + [f"sample_{k:03d}.txt" for k in range(2, 12)]
+    cs = json.loads((c / "state.json").read_text())
+    assert cs["stage"] == "done" and cs["sample_window"] == {"first": 2, "last": 11} and cs["samples"] == 12
+    assert before == {p: p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+    assert products.run_info(c)[0].flow.initial_condition == "large_on_top"
+    for stage, n in (("flow", 12), ("sample", N_SAMPLES - 1)):
+        (d / "state.json").write_text(json.dumps(dict(st, stage=stage, samples=n)))
+        with pytest.raises(ValueError, match=f"{d.name}: stage '{stage}', {n} samples"):
+            as_if_stopped(d, tmp_path / f"copies_{stage}")

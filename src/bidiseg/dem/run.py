@@ -13,11 +13,11 @@ import numpy as np
 from tqdm import tqdm
 
 from .engine import LAUNCHER_ENV, environment, launch_line, resolve_launcher
-from .layout import SAMPLE, dump_file, dump_files
+from .layout import SAMPLE, base_file, dump_file, dump_files
 from .scene import Scene
 
 __all__ = ["run_dir", "expected_time", "state", "status", "run_status", "inflight_status", "run_time_left",
-           "projected_end",
+           "projected_end", "as_if_stopped",
            "adopt", "regenerate"]
 
 
@@ -246,6 +246,53 @@ def projected_end(d: Path) -> dict | None:
     hours = (p["t_stop"][1] - t[-1]) / rate / 3600 if rate and np.isfinite(p["t_stop"][1]) else float("nan")
     return {"t_stop": p["t_stop"], "stopped": p["stopped"], "u_inf": p["u"].x_inf, "tau": p["u"].tau,
             "hours": hours}
+
+
+def as_if_stopped(d: Path, into: Path) -> Path:
+    """A run as its products would read it had it stopped now: ``d`` itself when finished; for a start still
+    sampling, a copy under ``into`` marked finished, its latest ``n_samples`` samples as its window (for a first look
+    at a pair, ``scripts/pair_look.py``; the products read finished runs only, :func:`bidiseg.dem.products.run_info`).
+
+    The copy holds the scene, state and provenance, the base dump and those sample dumps; ``d`` is only read, and a
+    sample the worker is writing is not taken (``state.json`` counts a sample once its dump is complete).
+
+    Parameters
+    ----------
+    d : Path
+        A run directory, finished or sampling.
+    into : Path
+        Where the copy goes (as ``into/<run name>``, which must not exist).
+
+    Returns
+    -------
+    Path
+        ``d`` or the copy.
+
+    Raises
+    ------
+    ValueError
+        If the run is neither finished nor sampling with at least ``n_samples`` samples.
+    """
+    d = Path(d)
+    st = json.loads((d / "state.json").read_text())
+    if st.get("stage") == "done":
+        return d
+    n = Scene.from_spec(json.loads((d / "scene.json").read_text())).outputs.n_samples
+    taken = int(st.get("samples", 0))
+    if st.get("stage") != "sample" or taken < n:
+        raise ValueError(f"{d.name}: stage {st.get('stage')!r}, {taken} samples: a start needs {n} samples to be "
+                         "read as if stopped")
+    out = Path(into) / d.name
+    (out / "dumps").mkdir(parents=True)
+    for name in ("scene.json", "provenance.json"):
+        shutil.copy2(d / name, out / name)
+    shutil.copy2(base_file(d), base_file(out))
+    for i in range(taken - n, taken):
+        shutil.copy2(dump_file(d, SAMPLE, i), dump_file(out, SAMPLE, i))
+    st["stage"] = "done"
+    st["sample_window"] = {"first": taken - n, "last": taken - 1}  # not the worker's verdict on an earlier window
+    (out / "state.json").write_text(json.dumps(st))
+    return out
 
 
 def _first_kept(d: Path, st: dict) -> int:
