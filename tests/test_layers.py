@@ -127,3 +127,26 @@ def test_of_steady_run_trims_to_the_shorter_profile_and_checks_the_grid():
     shifted = prof.assign_coords(z=zb + 0.05)
     with pytest.raises(ValueError, match="z grid"):
         layers.of_steady_run(scan, shifted, 0.5)
+
+
+def test_held_fraction_of_held_shifted_unrelated_and_drifting_stacks():
+    """held_fraction: one stack against itself 1; shifted by half its spacing 0; unrelated random stacks about
+    2 tol / spacing (the null); a stack that drifts by a spacing over its frames, first half against second, well
+    below a held one; one frame with no layers against one with some counts 0; none at all NaN; bad input refused."""
+    from bidiseg.layers import held_fraction
+
+    stack = np.arange(5.0, 50.0, 6.5)
+    assert held_fraction([stack] * 5, [stack + 0.3] * 5, tol=1.0) == 1.0
+    assert held_fraction([stack], [stack + 3.25], tol=1.0) == 0.0
+    rng = np.random.default_rng(0)
+    random = [np.sort(rng.uniform(0, 95, 7)) for _ in range(200)]
+    null = held_fraction(random[:100], random[100:], tol=1.0)
+    assert 0.1 < null < 0.2  # 2 x 7 layers x 1 / 95 ~ 0.15, less edge effects
+    drift = [stack + 6.5 * k / 9 for k in range(10)]
+    assert held_fraction(drift[:5], drift[5:], tol=1.0) < 0.35 < held_fraction([stack] * 5, [stack] * 5, tol=1.0)
+    assert held_fraction([[]], [stack], tol=1.0) == 0.0
+    assert np.isnan(held_fraction([[]], [[]], tol=1.0))
+    with pytest.raises(ValueError, match="tol"):
+        held_fraction([stack], [stack], tol=0.0)
+    with pytest.raises(ValueError, match="at least one frame"):
+        held_fraction([], [stack], tol=1.0)

@@ -301,3 +301,21 @@ def test_pair_look_finds_the_layers_of_a_start_whose_large_grains_lie_in_planes(
     assert not any(np.allclose(own[k:k + len(planes)], np.array(planes) - 1.0, atol=0.3)
                    for k in range(len(own) - len(planes) + 1))
     assert "4 layers at z 19.0" in pl.report(r)
+
+
+# --- benchmarks/layer_lock.py -----------------------------------------------------------------------------------
+
+def test_layer_lock_lanes_and_stacks():
+    """The benchmark's two readings: lanes across a periodic side (joined through the boundary; one grain is one
+    lane, none none) and a start's stack (heights within TOL grouped, each group's share of the frames)."""
+    spec = importlib.util.spec_from_file_location("layer_lock", SCRIPTS.parent / "benchmarks" / "layer_lock.py")
+    ll = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ll)
+    assert ll.lanes(np.array([5.4, 5.8, 11.1, 11.3]), 12.0, 3.0) == 2
+    assert ll.lanes(np.array([0.2, 11.9, 6.0]), 12.0, 3.0) == 2  # 0.2 and 11.9 are one lane through y = 0
+    assert ll.lanes(np.array([1.0, 4.5, 8.0]), 12.0, 3.0) == 3
+    assert ll.lanes(np.array([3.0]), 12.0, 3.0) == 1 and ll.lanes(np.array([]), 12.0, 3.0) == 0
+    frames = [[5.0, 12.0], [5.3, 12.2, 30.0], [4.9, 11.8]]
+    got = ll.stack(frames)
+    assert [round(g["z"], 1) for g in got] == [5.0, 12.0, 30.0]
+    assert [round(g["share"], 3) for g in got] == [1.0, 1.0, 0.333]

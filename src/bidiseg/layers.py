@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import find_peaks
 
-__all__ = ["Layers", "classify", "count_over_time", "layering_range", "of_steady_run", "stripes", "wholly_within",
-           "chain_alignment", "STRIPE_WIDTH_MM", "SMALL_DIAMETER_MM"]
+__all__ = ["Layers", "classify", "count_over_time", "held_fraction", "layering_range", "of_steady_run", "stripes",
+           "wholly_within", "chain_alignment", "STRIPE_WIDTH_MM", "SMALL_DIAMETER_MM"]
 
 
 @dataclass
@@ -184,6 +184,52 @@ def count_over_time(
         broad = np.full_like(row, np.nanmean(row)) if phi_s_broad is None else phi_s_broad
         counts[i] = len(classify(z, row, broad, d_l=d_l).z)
     return counts
+
+
+def held_fraction(a: list[ArrayLike], b: list[ArrayLike], tol: float) -> float:
+    """How far two sets of frames share their layer heights: the mean, over every pair of a frame of ``a`` and a
+    frame of ``b``, of the fraction of the two frames' layers that lie within ``tol`` of a layer of the other.
+
+    1 when every layer of each frame has a partner in every frame of the other (layers held at their heights);
+    about ``2 tol / spacing`` for two unrelated stacks of one spacing; 0 for stacks shifted by half a spacing (with
+    ``tol`` below a quarter of it).  Within one run (its first half of frames against its second) it says whether
+    its layers hold their place; between two runs, whether they hold the same places.
+
+    Parameters
+    ----------
+    a, b : list of array_like
+        Each frame's layer heights (e.g. the ``z`` of each sample's :class:`Layers`).
+    tol : float
+        Largest distance of a layer from its partner, in the units of the heights.
+
+    Returns
+    -------
+    float
+        The fraction; NaN when no pair of frames has a layer.
+
+    Raises
+    ------
+    ValueError
+        If ``tol`` is not finite and > 0, or ``a`` or ``b`` holds no frame.
+    """
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be finite and > 0, got {tol!r}")
+    if not len(a) or not len(b):
+        raise ValueError("a and b must each hold at least one frame")
+    fa = [np.asarray(f, dtype=float).ravel() for f in a]
+    fb = [np.asarray(f, dtype=float).ravel() for f in b]
+    fractions = []
+    for za in fa:
+        for zb in fb:
+            n = za.size + zb.size
+            if n == 0:
+                continue
+            if za.size == 0 or zb.size == 0:
+                fractions.append(0.0)
+                continue
+            d = np.abs(za[:, None] - zb[None, :])
+            fractions.append(float((np.sum(d.min(axis=1) <= tol) + np.sum(d.min(axis=0) <= tol)) / n))
+    return float(np.mean(fractions)) if fractions else float("nan")
 
 
 # --- the stripe method of figure 12(c) -----------------------------------------------------------------------

@@ -1,0 +1,204 @@
+"""Do the §3.1 large-grain layers of a deep pair's two starts hold their heights, and the same ones?
+
+``python benchmarks/layer_lock.py``
+
+Not a timing: a measurement of the deep R = 6, phibar = 0.5 pair's sample dumps kept in the repository, for the
+"What DEM accuracy costs" page.  The two starts' time-averaged profiles disagree far beyond their noise
+(``scripts/pair_look.py``); this asks whether their large grains are locked into layers at different heights.  Per
+sample dump: the §3.1 layers (:func:`bidiseg.layers.classify` of that sample's fine, c = 0.2 d^s, profile against its
+broad, c = 0.8 d^l, one, below the window's free surface), and per layer its large grains (those within d^l / 3 of
+its height): how many, in how many lanes across the slope (y positions more than d^l / 2 apart, periodic) and the
+fraction of their in-plane neighbour pairs along the flow (:func:`bidiseg.layers.chain_alignment`, figure 8c).
+Then :func:`bidiseg.layers.held_fraction` with a tolerance of d^s: each start's first half of samples against its
+second (do its layers hold their place?), and the two starts against each other (the same places?); the null, two
+unrelated stacks of the same spacing, is about 2 d^s / spacing.
+
+Sources: the small-on-top start's samples set aside before its last window (data/setaside) and its window
+(data/inflight), the large-on-top start's checkpointed samples (data/inflight): every sample dump of the pair in
+the repository.  Also the certificate the archive would give the pair now (:func:`certificate_now`: each start's
+latest window at its checkpoint).  Writes results/layer_lock.json (atomically), naming each source file, its
+SHA-256 and the samples read.  Regenerated runs still in flight, not the paper's data.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bidiseg import __version__, coarse, layers, paper, steadiness
+from bidiseg.data import archive_root
+from bidiseg.dem import checkpoint, products
+from bidiseg.dem.layout import SAMPLE, dump_file, dump_files
+from bidiseg.dem.run import as_if_stopped
+from bidiseg.dem.species import Species
+
+OUT = Path(__file__).parent / "results"
+#: the pair: initial condition -> its packs, oldest first (data/setaside, then data/inflight)
+PAIR = {"small_on_top": ["setaside/chute_R6_phi0.5_th25-deep-507f038c6710dd86.tar.xz",
+                         "inflight/chute_R6_phi0.5_th25-deep-9f641ba9f20d6630.tar.xz"],
+        "large_on_top": ["inflight/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz"]}
+#: a layer's partner lies within one small diameter (layers are ~d^l + d^s apart)
+TOL = 1.0
+
+
+def unpacked(pack: Path, into: Path) -> Path:
+    """A pack's run directory under ``into``, marked finished with every sample dump it holds as its window (the
+    products read finished runs only); a pack with a gap in its samples is refused."""
+    d = into / pack.name.removesuffix(".tar.xz")
+    with tarfile.open(pack) as tar:
+        tar.extractall(d, filter="data")
+    idx = sorted(int(f.stem.split("_")[-1]) for f in dump_files(d, SAMPLE))
+    if not idx or idx != list(range(idx[0], idx[-1] + 1)):
+        raise RuntimeError(f"{pack.name}: its sample dumps are not one gapless run: {idx}")
+    st = json.loads((d / "state.json").read_text())
+    st.update(stage="done", samples=idx[-1] + 1, sample_window={"first": idx[0], "last": idx[-1]})
+    (d / "state.json").write_text(json.dumps(st))
+    return d
+
+
+def per_sample(d: Path) -> list[dict]:
+    """Each sample of a run directory: its flow time, §3.1 layer heights and the large grains of each layer."""
+    broad, fine = products.sampled_profiles(d), products.sampled_profiles(d, c=paper.C_FINE)
+    R = broad["scene"].particles.R
+    zb, zf = np.asarray(broad["z"]), np.asarray(fine["z"])
+    n = min(zb.size, zf.size)  # the grids reach 3c above the top grain: one grid, cut at the shorter
+    if not np.allclose(zb[:n], zf[:n]):
+        raise RuntimeError(f"{d.name}: the fine and broad profiles are not on one z grid")
+    z = zb[:n]
+    h = coarse.free_surface(zb, coarse.time_average(broad["profiles"]).Phi, 0.1)
+    st = json.loads((d / "state.json").read_text())
+    first = st["sample_window"]["first"]
+    out = []
+    for k, (pb, pf, t) in enumerate(zip(broad["profiles"], fine["profiles"], broad["t"])):
+        found = layers.classify(z, np.where(z <= h, pf.phi_s[:n], np.nan), pb.phi_s[:n], d_l=R).z
+        grains = products.read_dump(dump_file(d, SAMPLE, first + k))
+        (xlo, xhi), (ylo, yhi), _ = grains["_box"]  # periodic in x and y
+        Lx, Ly = xhi - xlo, yhi - ylo
+        zg = grains["z"] - broad["base_top"]
+        large = grains["type"] == Species.LARGE
+        per_layer = []
+        for zl in found:
+            m = large & (np.abs(zg - zl) < R / 3)
+            along, pairs = layers.chain_alignment(grains["x"][m], grains["y"][m], Lx, Ly, cutoff=R + 2.0)
+            per_layer.append({"z": float(zl), "large": int(m.sum()), "lanes": lanes(grains["y"][m], Ly, R / 2),
+                              "along_flow": along, "pairs": pairs})
+        out.append({"sample": first + k, "t": float(t), "layers": [float(v) for v in found], "per_layer": per_layer})
+    return out
+
+
+def lanes(y: np.ndarray, Ly: float, gap: float) -> int:
+    """How many groups the positions ``y`` form across a period ``Ly``: runs of sorted positions closer than ``gap``,
+    the last joined to the first through the boundary."""
+    y = np.sort(np.mod(np.asarray(y, float), Ly))
+    if y.size < 2:
+        return int(y.size)
+    steps = np.diff(np.r_[y, y[0] + Ly])
+    return max(int(np.sum(steps > gap)), 1)
+
+
+def stack(frames: list[list[float]]) -> list[dict]:
+    """A start's layers over its samples: the heights of all its frames grouped (sorted, a new group where the next
+    height is more than TOL above the last), each group's median height and the share of frames with a layer in it."""
+    zs = sorted(v for f in frames for v in f)
+    groups: list[list[float]] = []
+    for v in zs:
+        if groups and v - groups[-1][-1] <= TOL:
+            groups[-1].append(v)
+        else:
+            groups.append([v])
+    out = []
+    for g in groups:
+        lo, hi = g[0], g[-1]
+        share = np.mean([any(lo <= v <= hi for v in f) for f in frames])
+        out.append({"z": float(np.median(g)), "share": float(share)})
+    return out
+
+
+def summary(rows: dict[str, list[dict]], R: float) -> dict:
+    """held_fraction within each start (first half of its samples against its second) and between the starts,
+    the null (two unrelated stacks of the measured spacing over the same heights: 2 TOL / spacing), and each start's
+    layers in numbers (:func:`stack`: where they are and in what share of its samples)."""
+    z = {ic: [r["layers"] for r in rs] for ic, rs in rows.items()}
+    out = {"tol": TOL, "within": {}, "starts": {}}
+    for ic, frames in z.items():
+        half = len(frames) // 2
+        out["within"][ic] = layers.held_fraction(frames[:half], frames[half:], TOL)
+        spacing = [s for f in frames for s in np.diff(f) if s <= 1.5 * R + 1e-9]  # successive layers (§3.1 ii)
+        every = [pl for r in rows[ic] for pl in r["per_layer"]]
+        out["starts"][ic] = {
+            "samples": [rows[ic][0]["sample"], rows[ic][-1]["sample"]], "t": [rows[ic][0]["t"], rows[ic][-1]["t"]],
+            "layers_per_sample": float(np.median([len(f) for f in frames])),
+            "stack": stack(frames),
+            "spacing_median": float(np.median(spacing)),
+            "large_per_layer_median": float(np.median([p["large"] for p in every])),
+            "lanes_median": float(np.median([p["lanes"] for p in every])),
+            "along_flow_mean": float(np.nanmean([p["along_flow"] for p in every]))}
+    a, b = sorted(z)
+    out["between"] = layers.held_fraction(z[a], z[b], TOL)
+    sp = np.mean([s["spacing_median"] for s in out["starts"].values()])
+    out["null_unrelated"] = 2 * TOL / sp
+    return out
+
+
+def certificate_now(tmp: Path) -> dict:
+    """The certificate the archive would give the pair if both starts stopped at their checkpoints: each restored
+    from data/inflight (:func:`bidiseg.dem.checkpoint.restore`, which checks its SHA-256), read as if stopped
+    (:func:`bidiseg.dem.run.as_if_stopped`: its latest window) and certified by
+    :func:`bidiseg.dem.products.two_sided_series`; with each start's :func:`bidiseg.steadiness.certificate_rows` row."""
+    dirs = []
+    for packs in PAIR.values():
+        name = Path(packs[-1]).name.removesuffix(".tar.xz")
+        run = tmp / "restored" / name
+        if not checkpoint.restore(run):
+            raise RuntimeError(f"no checkpoint of {name} in data/inflight")
+        dirs.append(as_if_stopped(run, tmp / "stopped"))
+    ds = products.two_sided_series(dirs)
+    cert = json.loads(ds.attrs["steady_certificate"])[f"{float(ds.phibar[0]):g}"]
+    return {"certificate": cert, "starts": {r["start"]: r for r in steadiness.certificate_rows(ds)}}
+
+
+def main() -> None:
+    root = archive_root()
+    rows, sources = {}, []
+    with tempfile.TemporaryDirectory() as tmp:
+        for ic, packs in PAIR.items():
+            rows[ic] = []
+            for rel in packs:
+                pack = root / rel
+                d = unpacked(pack, Path(tmp))
+                seen = {r["sample"]: r["t"] for r in rows[ic]}
+                got = per_sample(d)
+                for r in got:  # a set-aside pack may hold the window's samples too: the same dumps, read once
+                    if r["sample"] in seen and seen[r["sample"]] != r["t"]:
+                        raise RuntimeError(f"{rel}: sample {r['sample']} at t {r['t']}, elsewhere {seen[r['sample']]}")
+                rows[ic] += [r for r in got if r["sample"] not in seen]
+                sources.append({"start": ic, "file": f"data/{rel}",
+                                "sha256": hashlib.sha256(pack.read_bytes()).hexdigest(),
+                                "samples": [got[0]["sample"], got[-1]["sample"]]})
+        now = certificate_now(Path(tmp))
+    for ic, rs in rows.items():
+        for r in rs:
+            print(f"{ic} sample {r['sample']:3d} t {r['t']:6.0f}: layers at " + " ".join(f"{v:.0f}" for v in r["layers"]))
+    s = summary(rows, R=6.0)
+    print(json.dumps(s, indent=1))
+    c = now["certificate"]
+    print(f"certificate now: certified {c['certified']}, chi {c['chi']:.2f}, max |delta phi^s| "
+          f"{c['max_abs_delta_phi_s']:.3f}, noise {c['noise']:.4f}")
+    meta = {"made_by": "benchmarks/layer_lock.py", "bidiseg_version": __version__,
+            "made": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "note": "a measurement of regenerated deep runs still in flight (bidiseg, LAMMPS), not the paper's data; "
+                    "each source names its file, SHA-256 and the samples read"}
+    OUT.mkdir(exist_ok=True)
+    tmp = OUT / "layer_lock.json.tmp"
+    tmp.write_text(json.dumps({**meta, "sources": sources, "summary": s, "now": now, "samples": rows}, indent=1) + "\n")
+    tmp.replace(OUT / "layer_lock.json")
+
+
+if __name__ == "__main__":
+    main()
