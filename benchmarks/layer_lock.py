@@ -1,23 +1,25 @@
-"""Do the §3.1 large-grain layers of a deep pair's two starts hold their heights, and the same ones?
+"""Do the §3.1 large-grain layers of a deep pair's two starts hold their heights, and where are they?
 
 ``python benchmarks/layer_lock.py``
 
 Not a timing: a measurement of the deep R = 6, phibar = 0.5 pair's sample dumps kept in the repository, for the
 "What DEM accuracy costs" page.  The two starts' time-averaged profiles disagree far beyond their noise
-(``scripts/pair_look.py``); this asks whether their large grains are locked into layers at different heights.  Per
+(``scripts/pair_look.py``); this asks where their large grains' layers are and whether they hold there.  Per
 sample dump: the §3.1 layers (:func:`bidiseg.layers.classify` of that sample's fine, c = 0.2 d^s, profile against its
-broad, c = 0.8 d^l, one, below the window's free surface), and per layer its large grains (those within d^l / 3 of
-its height): how many, in how many lanes across the slope (y positions more than d^l / 2 apart, periodic) and the
-fraction of their in-plane neighbour pairs along the flow (:func:`bidiseg.layers.chain_alignment`, figure 8c).
-Then :func:`bidiseg.layers.held_fraction` with a tolerance of d^s: each start's first half of samples against its
-second (do its layers hold their place?), and the two starts against each other (the same places?); the null, two
-unrelated stacks of the same spacing, is about 2 d^s / spacing.
+broad, c = 0.8 d^l, one, below the window's free surface: §3.1's criteria per sample, as figure 5c counts layers over
+time), and per layer its large grains (those within d^l / 3 of its height): how many, and in how many lanes across
+the slope (:func:`lanes`).  Per start, where its layers are over its samples (:func:`stack`) and
+:func:`bidiseg.layers.held_fraction` with a tolerance of d^s between its first and second half of samples (do its
+layers hold their place?), against the null of two unrelated stacks of the measured spacing over the same heights,
+about 2 d^s / spacing.  The two starts are not compared by held_fraction: their layers lie in different parts of the
+depth, so the fraction would restate that (their certificate already does), not test the layers' heights.
 
-Sources: the small-on-top start's samples set aside before its last window (data/setaside) and its window
-(data/inflight), the large-on-top start's checkpointed samples (data/inflight): every sample dump of the pair in
-the repository.  Also the certificate the archive would give the pair now (:func:`certificate_now`: each start's
-latest window at its checkpoint).  Writes results/layer_lock.json (atomically), naming each source file, its
-SHA-256 and the samples read.  Regenerated runs still in flight, not the paper's data.
+Sources: the small-on-top start's samples 0-33, gathered under its earlier key in data/setaside, and its checkpoint
+(data/inflight, whose window samples 24-33 are the same dumps, read once), the large-on-top start's checkpointed
+samples (data/inflight): every sample dump of the pair in the repository.  Also the certificate the archive would
+give the pair now (:func:`certificate_now`: each start's latest window at its checkpoint).  Writes
+results/layer_lock.json (atomically), naming each source file, its SHA-256, the samples read and those used.
+Regenerated runs still in flight, not the paper's data.
 """
 
 from __future__ import annotations
@@ -78,33 +80,32 @@ def per_sample(d: Path) -> list[dict]:
     for k, (pb, pf, t) in enumerate(zip(broad["profiles"], fine["profiles"], broad["t"])):
         found = layers.classify(z, np.where(z <= h, pf.phi_s[:n], np.nan), pb.phi_s[:n], d_l=R).z
         grains = products.read_dump(dump_file(d, SAMPLE, first + k))
-        (xlo, xhi), (ylo, yhi), _ = grains["_box"]  # periodic in x and y
-        Lx, Ly = xhi - xlo, yhi - ylo
+        (ylo, yhi) = grains["_box"][1]  # periodic across the slope
+        Ly = yhi - ylo
         zg = grains["z"] - broad["base_top"]
         large = grains["type"] == Species.LARGE
         per_layer = []
         for zl in found:
             m = large & (np.abs(zg - zl) < R / 3)
-            along, pairs = layers.chain_alignment(grains["x"][m], grains["y"][m], Lx, Ly, cutoff=R + 2.0)
-            per_layer.append({"z": float(zl), "large": int(m.sum()), "lanes": lanes(grains["y"][m], Ly, R / 2),
-                              "along_flow": along, "pairs": pairs})
+            per_layer.append({"z": float(zl), "large": int(m.sum()), "lanes": lanes(grains["y"][m], Ly, R / 2)})
         out.append({"sample": first + k, "t": float(t), "layers": [float(v) for v in found], "per_layer": per_layer})
     return out
 
 
 def lanes(y: np.ndarray, Ly: float, gap: float) -> int:
-    """How many groups the positions ``y`` form across a period ``Ly``: runs of sorted positions closer than ``gap``,
-    the last joined to the first through the boundary."""
+    """How many lanes the positions ``y`` form across a period ``Ly``: the gaps wider than ``gap`` between
+    neighbouring positions around the period (the last to the first through the boundary).  One position is one
+    lane; positions spread around the period with no such gap form none (0: no lane structure)."""
     y = np.sort(np.mod(np.asarray(y, float), Ly))
     if y.size < 2:
         return int(y.size)
-    steps = np.diff(np.r_[y, y[0] + Ly])
-    return max(int(np.sum(steps > gap)), 1)
+    return int(np.sum(np.diff(np.r_[y, y[0] + Ly]) > gap))
 
 
 def stack(frames: list[list[float]]) -> list[dict]:
     """A start's layers over its samples: the heights of all its frames grouped (sorted, a new group where the next
-    height is more than TOL above the last), each group's median height and the share of frames with a layer in it."""
+    height is more than TOL above the last), each group's median height, width (a layer that drifted would chain into
+    a wide group, or into its neighbour's) and the share of frames with a layer in it."""
     zs = sorted(v for f in frames for v in f)
     groups: list[list[float]] = []
     for v in zs:
@@ -116,14 +117,15 @@ def stack(frames: list[list[float]]) -> list[dict]:
     for g in groups:
         lo, hi = g[0], g[-1]
         share = np.mean([any(lo <= v <= hi for v in f) for f in frames])
-        out.append({"z": float(np.median(g)), "share": float(share)})
+        out.append({"z": float(np.median(g)), "width": float(hi - lo), "share": float(share)})
     return out
 
 
 def summary(rows: dict[str, list[dict]], R: float) -> dict:
-    """held_fraction within each start (first half of its samples against its second) and between the starts,
-    the null (two unrelated stacks of the measured spacing over the same heights: 2 TOL / spacing), and each start's
-    layers in numbers (:func:`stack`: where they are and in what share of its samples)."""
+    """Per start: held_fraction between its first and second half of samples, its layers (:func:`stack`), spacing
+    and how its layers' large grains are arranged (the most common (large grains, lanes) and its share of layers);
+    and the null of held_fraction (two unrelated stacks of the measured spacing over the same heights: 2 TOL /
+    spacing)."""
     z = {ic: [r["layers"] for r in rs] for ic, rs in rows.items()}
     out = {"tol": TOL, "within": {}, "starts": {}}
     for ic, frames in z.items():
@@ -136,14 +138,21 @@ def summary(rows: dict[str, list[dict]], R: float) -> dict:
             "layers_per_sample": float(np.median([len(f) for f in frames])),
             "stack": stack(frames),
             "spacing_median": float(np.median(spacing)),
-            "large_per_layer_median": float(np.median([p["large"] for p in every])),
-            "lanes_median": float(np.median([p["lanes"] for p in every])),
-            "along_flow_mean": float(np.nanmean([p["along_flow"] for p in every]))}
-    a, b = sorted(z)
-    out["between"] = layers.held_fraction(z[a], z[b], TOL)
+            **arrangement(every)}
     sp = np.mean([s["spacing_median"] for s in out["starts"].values()])
     out["null_unrelated"] = 2 * TOL / sp
     return out
+
+
+def arrangement(per_layer: list[dict]) -> dict:
+    """The most common (large grains, lanes) of a start's layers, its share of them, and how many layers there are."""
+    kinds: dict[tuple[int, int], int] = {}
+    for p in per_layer:
+        kinds[(p["large"], p["lanes"])] = kinds.get((p["large"], p["lanes"]), 0) + 1
+    (large, n_lanes), count = max(kinds.items(), key=lambda kv: kv[1])
+    return {"layers_read": len(per_layer), "commonest": {"large": large, "lanes": n_lanes},
+            "commonest_share": count / len(per_layer),
+            "kinds": [{"large": a, "lanes": b, "layers": c} for (a, b), c in sorted(kinds.items())]}
 
 
 def certificate_now(tmp: Path) -> dict:
@@ -177,10 +186,12 @@ def main() -> None:
                 for r in got:  # a set-aside pack may hold the window's samples too: the same dumps, read once
                     if r["sample"] in seen and seen[r["sample"]] != r["t"]:
                         raise RuntimeError(f"{rel}: sample {r['sample']} at t {r['t']}, elsewhere {seen[r['sample']]}")
-                rows[ic] += [r for r in got if r["sample"] not in seen]
+                new = [r for r in got if r["sample"] not in seen]
+                rows[ic] += new
                 sources.append({"start": ic, "file": f"data/{rel}",
                                 "sha256": hashlib.sha256(pack.read_bytes()).hexdigest(),
-                                "samples": [got[0]["sample"], got[-1]["sample"]]})
+                                "samples": [got[0]["sample"], got[-1]["sample"]],
+                                "samples_used": [new[0]["sample"], new[-1]["sample"]] if new else []})
         now = certificate_now(Path(tmp))
     for ic, rs in rows.items():
         for r in rs:

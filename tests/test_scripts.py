@@ -306,8 +306,9 @@ def test_pair_look_finds_the_layers_of_a_start_whose_large_grains_lie_in_planes(
 # --- benchmarks/layer_lock.py -----------------------------------------------------------------------------------
 
 def test_layer_lock_lanes_and_stacks():
-    """The benchmark's two readings: lanes across a periodic side (joined through the boundary; one grain is one
-    lane, none none) and a start's stack (heights within TOL grouped, each group's share of the frames)."""
+    """The benchmark's readings: lanes across a periodic side (joined through the boundary; one grain is one lane,
+    none none, grains spread around the period with no wide gap none either), a start's stack (heights within TOL
+    grouped, each group's width and share of the frames) and the commonest arrangement of its layers."""
     spec = importlib.util.spec_from_file_location("layer_lock", SCRIPTS.parent / "benchmarks" / "layer_lock.py")
     ll = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ll)
@@ -315,7 +316,11 @@ def test_layer_lock_lanes_and_stacks():
     assert ll.lanes(np.array([0.2, 11.9, 6.0]), 12.0, 3.0) == 2  # 0.2 and 11.9 are one lane through y = 0
     assert ll.lanes(np.array([1.0, 4.5, 8.0]), 12.0, 3.0) == 3
     assert ll.lanes(np.array([3.0]), 12.0, 3.0) == 1 and ll.lanes(np.array([]), 12.0, 3.0) == 0
+    assert ll.lanes(np.array([0.5, 3.0, 5.5, 8.0, 10.5]), 12.0, 3.0) == 0  # spread: no lane structure
     frames = [[5.0, 12.0], [5.3, 12.2, 30.0], [4.9, 11.8]]
     got = ll.stack(frames)
     assert [round(g["z"], 1) for g in got] == [5.0, 12.0, 30.0]
     assert [round(g["share"], 3) for g in got] == [1.0, 1.0, 0.333]
+    assert [round(g["width"], 1) for g in got] == [0.4, 0.4, 0.0]
+    a = ll.arrangement([{"large": 4, "lanes": 2}] * 3 + [{"large": 5, "lanes": 0}])
+    assert a["commonest"] == {"large": 4, "lanes": 2} and a["commonest_share"] == 0.75 and a["layers_read"] == 4

@@ -191,9 +191,10 @@ def held_fraction(a: list[ArrayLike], b: list[ArrayLike], tol: float) -> float:
     frame of ``b``, of the fraction of the two frames' layers that lie within ``tol`` of a layer of the other.
 
     1 when every layer of each frame has a partner in every frame of the other (layers held at their heights);
-    about ``2 tol / spacing`` for two unrelated stacks of one spacing; 0 for stacks shifted by half a spacing (with
-    ``tol`` below a quarter of it).  Within one run (its first half of frames against its second) it says whether
-    its layers hold their place; between two runs, whether they hold the same places.
+    about ``2 tol / spacing`` for two unrelated stacks of one spacing over the same heights; 0 for stacks shifted by
+    half a spacing (with ``tol`` below half of that shift).  Within one run (its first half of frames against its
+    second) it says whether its layers hold their place; between two runs over the same heights, whether they hold
+    the same places (over different heights it only restates that they differ).
 
     Parameters
     ----------
