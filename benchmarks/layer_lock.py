@@ -175,6 +175,7 @@ def certificate_now(tmp: Path) -> dict:
 def main() -> None:
     root = archive_root()
     rows, sources = {}, []
+    saved = json.loads((checkpoint.inflight_root() / "MANIFEST.json").read_text())  # when each checkpoint was saved
     with tempfile.TemporaryDirectory() as tmp:
         for ic, packs in PAIR.items():
             rows[ic] = []
@@ -191,7 +192,8 @@ def main() -> None:
                 sources.append({"start": ic, "file": f"data/{rel}",
                                 "sha256": hashlib.sha256(pack.read_bytes()).hexdigest(),
                                 "samples": [got[0]["sample"], got[-1]["sample"]],
-                                "samples_used": [new[0]["sample"], new[-1]["sample"]] if new else []})
+                                "samples_used": [new[0]["sample"], new[-1]["sample"]] if new else [],
+                                "checkpoint_saved": saved.get(pack.name.removesuffix(".tar.xz"), {}).get("saved")})
         now = certificate_now(Path(tmp))
     for ic, rs in rows.items():
         for r in rs:
