@@ -8,7 +8,7 @@ Not a timing: a measurement of the deep R = 6, phibar = 0.5 pair's sample dumps 
 sample dump: the §3.1 layers (:func:`bidiseg.layers.classify` of that sample's fine, c = 0.2 d^s, profile against its
 broad, c = 0.8 d^l, one, below the window's free surface: §3.1's criteria per sample, as figure 5c counts layers over
 time), and per layer its large grains (those within d^l / 3 of its height): how many, and in how many lanes across
-the slope (:func:`lanes`).  Per start, where its layers are over its samples (:func:`stack`) and
+the slope (:func:`bidiseg.layers.lanes`).  Per start, where its layers are over its samples (:func:`stack`) and
 :func:`bidiseg.layers.held_fraction` with a tolerance of d^s between its first and second half of samples (do its
 layers hold their place?), against the null of two unrelated stacks of the measured spacing over the same heights,
 about 2 d^s / spacing.  The two starts are not compared by held_fraction: their layers lie in different parts of the
@@ -26,36 +26,37 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bidiseg import __version__, coarse, layers, paper, steadiness
+from bidiseg import __version__, layers, steadiness
 from bidiseg.data import archive_root
 from bidiseg.dem import checkpoint, products
-from bidiseg.dem.layout import SAMPLE, dump_file, dump_files
+from bidiseg.dem.layout import SAMPLE, dump_files, dump_number
 from bidiseg.dem.run import as_if_stopped
-from bidiseg.dem.species import Species
 
 OUT = Path(__file__).parent / "results"
 #: the pair: initial condition -> its packs, oldest first (data/setaside, then data/inflight)
 PAIR = {"small_on_top": ["setaside/chute_R6_phi0.5_th25-deep-507f038c6710dd86.tar.xz",
                          "inflight/chute_R6_phi0.5_th25-deep-9f641ba9f20d6630.tar.xz"],
-        "large_on_top": ["inflight/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz"]}
+        "large_on_top": ["setaside/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz",
+                         "inflight/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz"]}
 #: a layer's partner lies within one small diameter (layers are ~d^l + d^s apart)
 TOL = 1.0
+#: the layers whose heights are followed over time (:func:`bidiseg.layers.stack_drift`): those in at least half the
+#: samples of their start
+FOLLOWED = 0.5
 
 
 def unpacked(pack: Path, into: Path) -> Path:
-    """A pack's run directory under ``into``, marked finished with every sample dump it holds as its window (the
-    products read finished runs only); a pack with a gap in its samples is refused."""
-    d = into / pack.name.removesuffix(".tar.xz")
-    with tarfile.open(pack) as tar:
-        tar.extractall(d, filter="data")
-    idx = sorted(int(f.stem.split("_")[-1]) for f in dump_files(d, SAMPLE))
+    """A pack's run directory under ``into`` (:func:`bidiseg.dem.checkpoint.unpack`), marked finished with every
+    sample dump it holds as its window (the products read finished runs only); a pack with a gap in its samples is
+    refused."""
+    d = checkpoint.unpack(pack, into)
+    idx = [dump_number(f) for f in dump_files(d, SAMPLE)]
     if not idx or idx != list(range(idx[0], idx[-1] + 1)):
         raise RuntimeError(f"{pack.name}: its sample dumps are not one gapless run: {idx}")
     st = json.loads((d / "state.json").read_text())
@@ -64,42 +65,25 @@ def unpacked(pack: Path, into: Path) -> Path:
     return d
 
 
+def not_seen(seen: dict[int, str], dumps: dict[int, str], rel: str) -> set[int]:
+    """The samples of a pack (number -> SHA-256 of its dump) not read from an earlier pack of its start, added to
+    ``seen``.  A set-aside pack may hold the window's samples too: the same dumps, byte for byte, read once; a sample
+    whose dump differs from the earlier one of its number is refused."""
+    clash = sorted(i for i, h in dumps.items() if seen.get(i, h) != h)
+    if clash:
+        raise RuntimeError(f"{rel}: sample dumps {clash} differ from those of the same number in an earlier pack")
+    fresh = set(dumps) - set(seen)
+    seen |= dumps
+    return fresh
+
+
 def per_sample(d: Path) -> list[dict]:
-    """Each sample of a run directory: its flow time, §3.1 layer heights and the large grains of each layer."""
-    broad, fine = products.sampled_profiles(d), products.sampled_profiles(d, c=paper.C_FINE)
-    R = broad["scene"].particles.R
-    zb, zf = np.asarray(broad["z"]), np.asarray(fine["z"])
-    n = min(zb.size, zf.size)  # the grids reach 3c above the top grain: one grid, cut at the shorter
-    if not np.allclose(zb[:n], zf[:n]):
-        raise RuntimeError(f"{d.name}: the fine and broad profiles are not on one z grid")
-    z = zb[:n]
-    h = coarse.free_surface(zb, coarse.time_average(broad["profiles"]).Phi, 0.1)
-    st = json.loads((d / "state.json").read_text())
-    first = st["sample_window"]["first"]
-    out = []
-    for k, (pb, pf, t) in enumerate(zip(broad["profiles"], fine["profiles"], broad["t"])):
-        found = layers.classify(z, np.where(z <= h, pf.phi_s[:n], np.nan), pb.phi_s[:n], d_l=R).z
-        grains = products.read_dump(dump_file(d, SAMPLE, first + k))
-        (ylo, yhi) = grains["_box"][1]  # periodic across the slope
-        Ly = yhi - ylo
-        zg = grains["z"] - broad["base_top"]
-        large = grains["type"] == Species.LARGE
-        per_layer = []
-        for zl in found:
-            m = large & (np.abs(zg - zl) < R / 3)
-            per_layer.append({"z": float(zl), "large": int(m.sum()), "lanes": lanes(grains["y"][m], Ly, R / 2)})
-        out.append({"sample": first + k, "t": float(t), "layers": [float(v) for v in found], "per_layer": per_layer})
-    return out
-
-
-def lanes(y: np.ndarray, Ly: float, gap: float) -> int:
-    """How many lanes the positions ``y`` form across a period ``Ly``: the gaps wider than ``gap`` between
-    neighbouring positions around the period (the last to the first through the boundary).  One position is one
-    lane; positions spread around the period with no such gap form none (0: no lane structure)."""
-    y = np.sort(np.mod(np.asarray(y, float), Ly))
-    if y.size < 2:
-        return int(y.size)
-    return int(np.sum(np.diff(np.r_[y, y[0] + Ly]) > gap))
+    """Each sample of a run directory: its flow time, §3.1 layer heights and the large grains of each layer
+    (:func:`bidiseg.dem.products.sample_layers`), as JSON rows."""
+    return [{"sample": r["sample"], "t": r["t"], "layers": [float(v) for v in r["layers"].z],
+             "per_layer": [{"z": float(zl), "large": n, "lanes": k}
+                           for zl, n, k in zip(r["layers"].z, r["large"], r["lanes"])]}
+            for r in products.sample_layers(d)]
 
 
 def stack(frames: list[list[float]]) -> list[dict]:
@@ -122,10 +106,11 @@ def stack(frames: list[list[float]]) -> list[dict]:
 
 
 def summary(rows: dict[str, list[dict]], R: float) -> dict:
-    """Per start: held_fraction between its first and second half of samples, its layers (:func:`stack`), spacing
-    and how its layers' large grains are arranged (the most common (large grains, lanes) and its share of layers);
-    and the null of held_fraction (two unrelated stacks of the measured spacing over the same heights: 2 TOL /
-    spacing)."""
+    """Per start: held_fraction between its first and second half of samples, its layers (:func:`stack`), spacing,
+    how fast the layers in at least half its samples move (:func:`bidiseg.layers.stack_drift`, d^s per 1000 time
+    units, reaching half a spacing) and how its layers' large grains are arranged (the most common (large grains,
+    lanes) and its share of layers); and the null of held_fraction (two unrelated stacks of the measured spacing
+    over the same heights: 2 TOL / spacing)."""
     z = {ic: [r["layers"] for r in rs] for ic, rs in rows.items()}
     out = {"tol": TOL, "within": {}, "starts": {}}
     for ic, frames in z.items():
@@ -133,11 +118,18 @@ def summary(rows: dict[str, list[dict]], R: float) -> dict:
         out["within"][ic] = layers.held_fraction(frames[:half], frames[half:], TOL)
         spacing = [s for f in frames for s in np.diff(f) if s <= 1.5 * R + 1e-9]  # successive layers (§3.1 ii)
         every = [pl for r in rows[ic] for pl in r["per_layer"]]
+        groups = stack(frames)
+        followed = [g["z"] for g in groups if g["share"] >= FOLLOWED]
+        drift = layers.stack_drift(frames, [r["t"] for r in rows[ic]], followed, reach=np.median(spacing) / 2)
         out["starts"][ic] = {
             "samples": [rows[ic][0]["sample"], rows[ic][-1]["sample"]], "t": [rows[ic][0]["t"], rows[ic][-1]["t"]],
             "layers_per_sample": float(np.median([len(f) for f in frames])),
-            "stack": stack(frames),
+            "stack": groups,
             "spacing_median": float(np.median(spacing)),
+            "drift_per_1000": {"rate": 1000 * drift["rate"], "se": 1000 * drift["se"],
+                               "se_points": 1000 * drift["se_points"], "points": drift["points"],
+                               "frames": drift["frames"],
+                               "per_centre": [{**c, "rate": 1000 * c["rate"]} for c in drift["per_centre"]]},
             **arrangement(every)}
     sp = np.mean([s["spacing_median"] for s in out["starts"].values()])
     out["null_unrelated"] = 2 * TOL / sp
@@ -175,25 +167,25 @@ def certificate_now(tmp: Path) -> dict:
 def main() -> None:
     root = archive_root()
     rows, sources = {}, []
+    seen: dict[str, dict[int, str]] = {ic: {} for ic in PAIR}  # start -> sample -> SHA-256 of its dump
     saved = json.loads((checkpoint.inflight_root() / "MANIFEST.json").read_text())  # when each checkpoint was saved
     with tempfile.TemporaryDirectory() as tmp:
         for ic, packs in PAIR.items():
             rows[ic] = []
-            for rel in packs:
+            for k, rel in enumerate(packs):
                 pack = root / rel
-                d = unpacked(pack, Path(tmp))
-                seen = {r["sample"]: r["t"] for r in rows[ic]}
+                d = unpacked(pack, Path(tmp) / f"{ic}-{k}")  # a start's packs share its run name
+                dumps = {dump_number(f): hashlib.sha256(f.read_bytes()).hexdigest() for f in dump_files(d, SAMPLE)}
+                fresh = not_seen(seen[ic], dumps, rel)
                 got = per_sample(d)
-                for r in got:  # a set-aside pack may hold the window's samples too: the same dumps, read once
-                    if r["sample"] in seen and seen[r["sample"]] != r["t"]:
-                        raise RuntimeError(f"{rel}: sample {r['sample']} at t {r['t']}, elsewhere {seen[r['sample']]}")
-                new = [r for r in got if r["sample"] not in seen]
+                new = [r for r in got if r["sample"] in fresh]
                 rows[ic] += new
                 sources.append({"start": ic, "file": f"data/{rel}",
                                 "sha256": hashlib.sha256(pack.read_bytes()).hexdigest(),
                                 "samples": [got[0]["sample"], got[-1]["sample"]],
                                 "samples_used": [new[0]["sample"], new[-1]["sample"]] if new else [],
-                                "checkpoint_saved": saved.get(pack.name.removesuffix(".tar.xz"), {}).get("saved")})
+                                "checkpoint_saved": saved.get(pack.name.removesuffix(".tar.xz"), {}).get("saved")
+                                if rel.startswith("inflight/") else None})
         now = certificate_now(Path(tmp))
     for ic, rs in rows.items():
         for r in rs:

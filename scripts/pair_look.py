@@ -70,12 +70,7 @@ def look(run: Path, partner: Path) -> dict:
     for row in steadiness.certificate_rows(ds):
         ic = row["start"]
         broad = one.phi_s_ic.sel(initial_condition=ic).values
-        zf, pf = fine[ic]
-        n = min(len(zf), len(z))
-        if not np.allclose(zf[:n], z[:n]):
-            raise RuntimeError("the fine and broad profiles are not on one z grid")
-        pf = np.where(z[:n] <= row["h"], pf[:n], np.nan)  # below the free surface, as the cgscan's fine profile
-        found = layers.classify(z[:n], pf, broad[:n], d_l=R).z
+        found = layers.of_chute_profile(*fine[ic], z, broad, row["h"], d_l=R).z  # below the surface, as cgscan's
         starts[ic] = row | {"surface": phase.surface_phase(broad), "window": windows[ic],
                             "layers": [float(v) for v in found]}
     with warnings.catch_warnings():  # heights above a start's surface have no sample

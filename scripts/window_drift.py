@@ -21,7 +21,6 @@ small-on-top 5):
 """
 
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
@@ -29,36 +28,20 @@ import numpy as np
 import xarray as xr
 
 from bidiseg import fitting, model, paper, steadiness
-from bidiseg.dem import products
+from bidiseg.dem import checkpoint, products
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def samples_from(run_dir: Path, first: int | None) -> dict:
     """The run's sampled profiles from sample ``first`` on (None: its products' own window)."""
-    if first is None:
-        return products.sampled_profiles(run_dir)
-    orig = products.run_info
-
-    def run_info(rd):
-        sc, st, x = orig(rd)
-        return sc, dict(st, sample_window=dict(st.get("sample_window") or {}, first=first)), x
-
-    products.run_info = run_info
-    try:
-        return products.sampled_profiles(run_dir)
-    finally:
-        products.run_info = orig
+    return products.sampled_profiles(run_dir, first=first)
 
 
 def unpacked(run: str, into: Path) -> Path:
-    """A run directory: ``run`` itself, or a data/setaside archive unpacked under ``into`` by its run name."""
-    if not run.endswith(".tar.xz"):
-        return Path(run)
-    d = into / Path(run).name.removesuffix(".tar.xz")
-    with tarfile.open(run) as tar:
-        tar.extractall(d, filter="data")
-    return d
+    """A run directory: ``run`` itself, or a data/setaside pack unpacked under ``into``
+    (:func:`bidiseg.dem.checkpoint.unpack`)."""
+    return checkpoint.unpack(Path(run), into) if run.endswith(".tar.xz") else Path(run)
 
 
 def main(run: str, first: str, other: str | None = None) -> None:

@@ -150,3 +150,97 @@ def test_held_fraction_of_held_shifted_unrelated_and_drifting_stacks():
         held_fraction([stack], [stack], tol=0.0)
     with pytest.raises(ValueError, match="at least one frame"):
         held_fraction([], [stack], tol=1.0)
+
+
+def test_of_chute_profile_masks_above_the_surface_cuts_to_the_shorter_grid_and_checks_it():
+    """The one §3.1 reading of a chute profile: layers below h are found, one above h is not (the null: the same
+    profile with h above it finds it); grids of unequal length are cut at the shorter; a shifted grid, unequal
+    shapes and a NaN surface are refused by name; a uniform profile has no layers."""
+    fine = layered([10.0, 17.0, 24.0, 31.0])
+    broad_z = Z[:900]
+    broad = np.full(broad_z.size, 0.4)
+    below = layers.of_chute_profile(Z, fine, broad_z, broad, h=28.0, d_l=DL)
+    assert np.allclose(below.z, [10.0, 17.0, 24.0], atol=0.05) and np.allclose(below.phi_s, 0.4)
+    assert np.allclose(layers.of_chute_profile(Z, fine, broad_z, broad, h=40.0, d_l=DL).z, [10, 17, 24, 31],
+                       atol=0.05)
+    assert np.allclose(layers.of_chute_profile(Z, fine, broad_z, broad, h=np.inf, d_l=DL).z, [10, 17, 24, 31],
+                       atol=0.05)
+    assert len(layers.of_chute_profile(Z, np.full_like(Z, 0.6), broad_z, broad, h=40.0, d_l=DL).z) == 0
+    with pytest.raises(ValueError, match="one z grid"):
+        layers.of_chute_profile(Z, fine, broad_z + 0.05, broad, h=40.0, d_l=DL)
+    with pytest.raises(ValueError, match="equal shapes"):
+        layers.of_chute_profile(Z, fine[:-1], broad_z, broad, h=40.0, d_l=DL)
+    with pytest.raises(ValueError, match="h must not be NaN"):
+        layers.of_chute_profile(Z, fine, broad_z, broad, h=np.nan, d_l=DL)
+
+
+def test_lanes_across_a_periodic_side():
+    """Lanes: joined through the periodic boundary; one grain is one lane, none none; grains spread around the
+    period with no wide gap form none (no lane structure); a bad period or gap is refused by name."""
+    assert layers.lanes(np.array([5.4, 5.8, 11.1, 11.3]), 12.0, 3.0) == 2
+    assert layers.lanes(np.array([0.2, 11.9, 6.0]), 12.0, 3.0) == 2  # 0.2 and 11.9 are one lane through y = 0
+    assert layers.lanes(np.array([1.0, 4.5, 8.0]), 12.0, 3.0) == 3
+    assert layers.lanes(np.array([3.0]), 12.0, 3.0) == 1 and layers.lanes(np.array([]), 12.0, 3.0) == 0
+    assert layers.lanes(np.array([0.5, 3.0, 5.5, 8.0, 10.5]), 12.0, 3.0) == 0  # spread: no lane structure
+    assert layers.lanes(np.array([1.0, 20.0]), 12.0, 3.0) == 2  # 20 wraps to 8 (unwrapped it reads 1 lane)
+    for Ly, gap, name in ((0.0, 1.0, "Ly"), (np.nan, 1.0, "Ly"), (12.0, 12.0, "gap"), (12.0, 0.0, "gap")):
+        with pytest.raises(ValueError, match=f"^{name} must"):
+            layers.lanes(np.array([1.0, 2.0]), Ly, gap)
+
+
+def test_held_fraction_refuses_a_tolerance_that_is_not_a_number():
+    with pytest.raises(ValueError, match="tol must be a finite number"):
+        layers.held_fraction([[1.0]], [[1.0]], tol="1")
+    with pytest.raises(ValueError, match="tol must be a finite number"):
+        layers.held_fraction([[1.0]], [[1.0]], tol=True)
+    assert layers.held_fraction([[1.0]], [[1.0]], tol=np.float32(0.5)) == 1.0
+    assert layers.held_fraction([[1.0]], [[1.0]], tol=np.array(0.5)) == 1.0
+
+
+def test_stack_drift_recovers_a_moving_stack_and_holds_a_held_one():
+    """stack_drift: a stack moving down at 0.5 d^s per 1000 time units with 0.3 d^s of scatter per layer is fitted
+    at that rate within 3 standard errors, and its standard error matches the scatter's; a held stack with the same
+    scatter has a rate within 3 of its standard errors of 0 (the null), and far below the moving one; layers that
+    come and go (a centre missing from some frames) are skipped there; bad input is refused by name."""
+    rng = np.random.default_rng(1)
+    t = np.arange(24) * 100.0
+    centres = np.array([50.0, 56.3, 62.6, 68.9])
+    moving = [centres - 5e-4 * tk + rng.normal(0, 0.3, 4) for tk in t]
+    held = [centres + rng.normal(0, 0.3, 4) for _ in t]
+    m = layers.stack_drift(moving, t, centres, reach=3.0)
+    h = layers.stack_drift(held, t, centres, reach=3.0)
+    assert abs(m["rate"] + 5e-4) < 3 * m["se"] and m["points"] == 96 and m["frames"] == 24
+    want = 0.3 / np.sqrt(4 * np.sum((t - t.mean()) ** 2))
+    assert abs(m["se_points"] - want) < 0.3 * want and abs(m["se"] - want) < 0.5 * want  # independent layers
+    assert abs(h["rate"]) < 3 * h["se"] and abs(h["rate"]) < abs(m["rate"]) / 5
+    assert [p["frames"] for p in m["per_centre"]] == [24] * 4
+    gappy = [f[1:] if k % 3 == 0 else f for k, f in enumerate(moving)]  # the lowest layer in 2 of 3 frames
+    g = layers.stack_drift(gappy, t, centres, reach=3.0)
+    assert g["per_centre"][0]["frames"] == 16 and g["points"] == 88
+    with pytest.raises(ValueError, match="t must hold one time per frame"):
+        layers.stack_drift(moving, t[:-1], centres, reach=3.0)
+    with pytest.raises(ValueError, match="reach"):
+        layers.stack_drift(moving, t, centres, reach=0.0)
+    with pytest.raises(ValueError, match="too few"):
+        layers.stack_drift(moving[:2], t[:2], centres, reach=3.0)
+
+
+def test_stack_drift_clusters_its_error_by_frame():
+    """Layers of one frame that move together (a shared 0.5 d^s shift per frame, on 0.05 d^s of their own scatter):
+    the clustered standard error is that of one height per frame, sigma / sqrt(sum (t - mean t)^2), within 30 %; the
+    error that treats each height as independent is about 1 / sqrt(layers) of it (the fault the clustering cures);
+    and a held stack's rate is within 3 clustered errors of 0 in most of 200 trials (the null)."""
+    t = np.arange(24) * 100.0
+    centres = np.array([50.0, 56.3, 62.6, 68.9, 75.2, 81.5])
+    want = 0.5 / np.sqrt(np.sum((t - t.mean()) ** 2))
+    rng = np.random.default_rng(3)
+    ses, pts, inside = [], [], 0
+    for _ in range(200):
+        frames = [centres + rng.normal(0, 0.5) + rng.normal(0, 0.05, centres.size) for _ in t]
+        r = layers.stack_drift(frames, t, centres, reach=3.0)
+        ses.append(r["se"])
+        pts.append(r["se_points"])
+        inside += abs(r["rate"]) < 3 * r["se"]
+    assert abs(np.median(ses) - want) < 0.3 * want
+    assert np.median(pts) < 0.6 * np.median(ses)
+    assert inside >= 190

@@ -305,18 +305,27 @@ def test_pair_look_finds_the_layers_of_a_start_whose_large_grains_lie_in_planes(
 
 # --- benchmarks/layer_lock.py -----------------------------------------------------------------------------------
 
-def test_layer_lock_lanes_and_stacks():
-    """The benchmark's readings: lanes across a periodic side (joined through the boundary; one grain is one lane,
-    none none, grains spread around the period with no wide gap none either), a start's stack (heights within TOL
-    grouped, each group's width and share of the frames) and the commonest arrangement of its layers."""
+def test_layer_lock_reads_a_sample_found_in_two_packs_once_and_refuses_one_that_differs():
+    """A start's second pack repeats samples 2-3 of its first (the same dumps) and adds 4: only 4 is new; the null, the
+    same pack with sample 3's dump changed, is refused by number, and nothing is added to what was seen."""
     spec = importlib.util.spec_from_file_location("layer_lock", SCRIPTS.parent / "benchmarks" / "layer_lock.py")
     ll = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(ll)
-    assert ll.lanes(np.array([5.4, 5.8, 11.1, 11.3]), 12.0, 3.0) == 2
-    assert ll.lanes(np.array([0.2, 11.9, 6.0]), 12.0, 3.0) == 2  # 0.2 and 11.9 are one lane through y = 0
-    assert ll.lanes(np.array([1.0, 4.5, 8.0]), 12.0, 3.0) == 3
-    assert ll.lanes(np.array([3.0]), 12.0, 3.0) == 1 and ll.lanes(np.array([]), 12.0, 3.0) == 0
-    assert ll.lanes(np.array([0.5, 3.0, 5.5, 8.0, 10.5]), 12.0, 3.0) == 0  # spread: no lane structure
+    seen: dict[int, str] = {}
+    assert ll.not_seen(seen, {0: "a", 1: "b", 2: "c", 3: "d"}, "setaside/x") == {0, 1, 2, 3}
+    assert ll.not_seen(seen, {2: "c", 3: "d", 4: "e"}, "inflight/x") == {4} and sorted(seen) == [0, 1, 2, 3, 4]
+    with pytest.raises(RuntimeError, match=r"inflight/y: sample dumps \[3\] differ"):
+        ll.not_seen(seen, {3: "changed", 5: "f"}, "inflight/y")
+    assert sorted(seen) == [0, 1, 2, 3, 4] and seen[3] == "d"
+
+
+def test_layer_lock_stacks_and_arrangements():
+    """The benchmark's readings (its lanes are :func:`bidiseg.layers.lanes`, tested in test_layers): a start's stack
+    (heights within TOL grouped, each group's width and share of the frames) and the commonest arrangement of its
+    layers."""
+    spec = importlib.util.spec_from_file_location("layer_lock", SCRIPTS.parent / "benchmarks" / "layer_lock.py")
+    ll = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ll)
     frames = [[5.0, 12.0], [5.3, 12.2, 30.0], [4.9, 11.8]]
     got = ll.stack(frames)
     assert [round(g["z"], 1) for g in got] == [5.0, 12.0, 30.0]

@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.signal import find_peaks
 
-__all__ = ["Layers", "classify", "count_over_time", "held_fraction", "layering_range", "of_steady_run", "stripes",
-           "wholly_within", "chain_alignment", "STRIPE_WIDTH_MM", "SMALL_DIAMETER_MM"]
+__all__ = ["Layers", "classify", "of_chute_profile", "count_over_time", "held_fraction", "stack_drift", "lanes", "layering_range",
+           "of_steady_run", "stripes", "wholly_within", "chain_alignment", "STRIPE_WIDTH_MM", "SMALL_DIAMETER_MM"]
 
 
 @dataclass
@@ -90,10 +90,53 @@ def classify(
     return Layers(zl, spacing, np.interp(zl, z[np.isfinite(broad)], broad[np.isfinite(broad)]), cand)
 
 
+def of_chute_profile(
+    z_fine: ArrayLike, phi_s_fine: ArrayLike, z_broad: ArrayLike, phi_s_broad: ArrayLike, h: float, d_l: float
+) -> Layers:
+    """§3.1 layers of a chute profile below its free surface: the fine (c = 0.2 d^s) phi^s profile, masked above
+    ``h``, against the broad (c = 0.8 d^l) one (:func:`classify`).  One reading for a time-averaged window (figures
+    12, 19), a single sample (figure 5c counts layers over time) or a user's own profiles.
+
+    The two profiles share their grid from the base up; a profile's grid reaches ~3c above the top grain, so they may
+    end apart, and both are cut at the shorter.
+
+    Parameters
+    ----------
+    z_fine, phi_s_fine : array_like
+        Grid and fine phi^s (NaN where there is no material).
+    z_broad, phi_s_broad : array_like
+        Grid and broad phi^s.
+    h : float
+        Free surface (``inf``: the fine profile is already cut there).
+    d_l : float
+        Large diameter in the units of ``z``.
+
+    Returns
+    -------
+    Layers
+        The layers found.
+
+    Raises
+    ------
+    ValueError
+        If a grid and its profile differ in shape, the grids differ where they overlap, or ``h`` is NaN.
+    """
+    zf, ff, zb, fb = (np.asarray(a, dtype=float) for a in (z_fine, phi_s_fine, z_broad, phi_s_broad))
+    if zf.shape != ff.shape or zb.shape != fb.shape:
+        raise ValueError("z_fine and phi_s_fine, z_broad and phi_s_broad must have equal shapes")
+    if np.isnan(h):
+        raise ValueError("h must not be NaN")
+    n = min(zf.size, zb.size)
+    if not np.allclose(zf[:n], zb[:n]):
+        raise ValueError("the fine and broad profiles are not on one z grid")
+    z = zf[:n]
+    return classify(z, np.where(z <= h, ff[:n], np.nan), fb[:n], d_l=d_l)
+
+
 def of_steady_run(cgscan, profiles, phibar: float) -> Layers:
     """§3.1 layers of one steady chute run: the fine (c = 0.2 d^s) profile ``phi_s_fine`` of its ``cgscan``
-    dataset against the broad (c = 0.8 d^l) profile of its ``profiles`` dataset (figures 12, 19).  Both are on
-    the same z grid from the base; the longer is trimmed to the shorter.
+    dataset (cut at the free surface) against the broad (c = 0.8 d^l) profile of its ``profiles`` dataset (figures
+    12, 19), by :func:`of_chute_profile`.
 
     Parameters
     ----------
@@ -109,12 +152,13 @@ def of_steady_run(cgscan, profiles, phibar: float) -> Layers:
     Layers
         Its layers.
     """
-    if not np.allclose(cgscan.z.values[:2], profiles.z.values[:2]):
-        raise ValueError("the cgscan and profiles datasets must share their z grid")
-    fine = cgscan.phi_s_fine.sel(phibar=phibar).values
-    broad = profiles.phi_s.sel(phibar=phibar).values
-    n = min(len(fine), len(broad))
-    return classify(cgscan.z.values[:n], fine[:n], broad[:n], d_l=float(cgscan.attrs["R"]))
+    try:
+        return of_chute_profile(cgscan.z.values, cgscan.phi_s_fine.sel(phibar=phibar).values, profiles.z.values,
+                                profiles.phi_s.sel(phibar=phibar).values, np.inf, d_l=float(cgscan.attrs["R"]))
+    except ValueError as err:
+        if "one z grid" in str(err):
+            raise ValueError("the cgscan and profiles datasets must share their z grid") from None
+        raise
 
 
 def layering_range(results: list[Layers]) -> tuple[float, float]:
@@ -213,8 +257,9 @@ def held_fraction(a: list[ArrayLike], b: list[ArrayLike], tol: float) -> float:
     ValueError
         If ``tol`` is not finite and > 0, or ``a`` or ``b`` holds no frame.
     """
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be finite and > 0, got {tol!r}")
+    t = np.asarray(tol)
+    if not (t.ndim == 0 and t.dtype.kind in "iuf" and np.isfinite(t) and t > 0):  # a real number, not a bool or str
+        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
     if not len(a) or not len(b):
         raise ValueError("a and b must each hold at least one frame")
     fa = [np.asarray(f, dtype=float).ravel() for f in a]
@@ -231,6 +276,105 @@ def held_fraction(a: list[ArrayLike], b: list[ArrayLike], tol: float) -> float:
             d = np.abs(za[:, None] - zb[None, :])
             fractions.append(float((np.sum(d.min(axis=1) <= tol) + np.sum(d.min(axis=0) <= tol)) / n))
     return float(np.mean(fractions)) if fractions else float("nan")
+
+
+def stack_drift(frames: list[ArrayLike], t: ArrayLike, centres: ArrayLike, reach: float) -> dict:
+    """How fast a stack of layers moves: one rate for all its layers, fitted to their heights over time.
+
+    Per centre, each frame's layer nearest to it within ``reach`` (a frame with none there is skipped for that
+    centre); then z = a_c + b t by least squares, with an intercept a_c per centre and one slope b.  ``reach`` should
+    be about half the spacing, so that a layer that moves stays with its centre.  The standard error is clustered by
+    frame (the layers of one frame share its fluctuations: the CR1 sandwich over frames); frames close in time that
+    share their fluctuations still make it too small.
+
+    Parameters
+    ----------
+    frames : list of array_like
+        Each frame's layer heights.
+    t : array_like
+        Each frame's time.
+    centres : array_like
+        Heights of the layers followed (e.g. those in most frames).
+    reach : float
+        Largest distance of a frame's layer from its centre, > 0.
+
+    Returns
+    -------
+    dict
+        ``rate`` (b, height per unit time), ``se`` (its standard error, clustered by frame), ``se_points`` (the one
+        that treats every height as independent, smaller), ``points`` (the heights fitted), ``frames`` (the frames
+        they come from) and, per centre, ``per_centre``: its own slope and the number of frames with a layer there.
+
+    Raises
+    ------
+    ValueError
+        If ``t`` does not match ``frames``, ``reach`` is not > 0, or there are too few points or frames to fit.
+    """
+    t = np.asarray(t, dtype=float).ravel()
+    if len(frames) != t.size:
+        raise ValueError(f"t must hold one time per frame: {t.size} times, {len(frames)} frames")
+    if not (np.isfinite(reach) and reach > 0):
+        raise ValueError(f"reach must be finite and > 0, got {reach!r}")
+    tt, zz, kk, per = [], [], [], []
+    for c in np.asarray(centres, dtype=float).ravel():
+        ti, zi, ki = [], [], []
+        for k, (f, tk) in enumerate(zip(frames, t)):
+            f = np.asarray(f, dtype=float).ravel()
+            if f.size and np.min(np.abs(f - c)) <= reach:
+                ti.append(tk)
+                zi.append(f[np.argmin(np.abs(f - c))])
+                ki.append(k)
+        ti, zi = np.array(ti), np.array(zi)
+        if ti.size >= 2 and np.ptp(ti) > 0:
+            tt.append(ti - ti.mean())
+            zz.append(zi - zi.mean())
+            kk.append(np.array(ki))
+            per.append({"centre": float(c), "frames": int(ti.size),
+                        "rate": float(np.sum(tt[-1] * zz[-1]) / np.sum(tt[-1] ** 2))})
+    n = sum(a.size for a in tt)
+    T, Z, K = (np.concatenate(a) if a else np.empty(0) for a in (tt, zz, kk))
+    used = np.unique(K)
+    if n - len(tt) - 1 < 1 or used.size < 3:
+        raise ValueError("too few layer heights to fit a rate: need more frames with layers near the centres")
+    sxx = float(np.sum(T**2))
+    b = float(np.sum(T * Z) / sxx)
+    e = Z - b * T
+    se_points = float(np.sqrt(np.sum(e**2) / (n - len(tt) - 1) / sxx))
+    score = np.array([np.sum(T[K == k] * e[K == k]) for k in used])  # each frame's share of the fit
+    g = used.size
+    se = float(np.sqrt(g / (g - 1) * (n - 1) / (n - len(tt) - 1) * np.sum(score**2)) / sxx)
+    return {"rate": b, "se": se, "se_points": se_points, "points": int(n), "frames": int(g), "per_centre": per}
+
+
+def lanes(y: ArrayLike, Ly: float, gap: float) -> int:
+    """How many lanes across the slope the grains at positions ``y`` form in a box periodic over ``Ly``: the gaps
+    wider than ``gap`` between neighbouring positions around the period (the last to the first through the
+    boundary).  One grain is one lane; grains spread around the period with no such gap form none (0: no lane
+    structure).  Applied to the large grains of one layer: in a box only a few large diameters wide, a layer can
+    be a row of lanes pinned by the periodic images.
+
+    Parameters
+    ----------
+    y : array_like
+        Cross-slope positions.
+    Ly : float
+        The period, > 0.
+    gap : float
+        Smallest gap between lanes, 0 < gap < Ly.
+
+    Returns
+    -------
+    int
+        The number of lanes.
+    """
+    if not (np.isfinite(Ly) and Ly > 0):
+        raise ValueError(f"Ly must be finite and > 0, got {Ly!r}")
+    if not (np.isfinite(gap) and 0 < gap < Ly):
+        raise ValueError(f"gap must lie between 0 and Ly = {Ly:g}, got {gap!r}")
+    y = np.sort(np.mod(np.asarray(y, dtype=float).ravel(), Ly))
+    if y.size < 2:
+        return int(y.size)
+    return int(np.sum(np.diff(np.r_[y, y[0] + Ly]) > gap))
 
 
 # --- the stripe method of figure 12(c) -----------------------------------------------------------------------

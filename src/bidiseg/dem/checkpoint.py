@@ -24,8 +24,8 @@ from pathlib import Path
 from ..cbook import sha256 as file_sha256
 from .layout import DUMPS, SAMPLE, dump_name
 
-__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "verify_restart", "restore_all", "peek",
-           "continuable"]
+__all__ = ["RESUME_FILES", "inflight_root", "CheckpointError", "save", "restore", "unpack", "verify_restart",
+           "restore_all", "peek", "continuable"]
 
 #: the files a run resumes from (``placement.data`` is only needed for a fresh start)
 RESUME_FILES = ("scene.json", "provenance.json", "state.json", "restart.bin")
@@ -285,6 +285,34 @@ def restore(run: Path, src: Path | None = None) -> bool:
         shutil.rmtree(run)
     os.replace(tmp, run)
     return True
+
+
+def unpack(pack: Path, into: Path) -> Path:
+    """A pack (of data/inflight or data/setaside, ``<run name>.tar.xz``) unpacked for reading as ``into/<run name>``,
+    which must not exist.  Unlike :func:`restore` it checks no manifest: for scripts that read a pack kept in the
+    repository (``scripts/window_drift.py``, ``benchmarks/layer_lock.py``), never to resume a run.
+
+    Parameters
+    ----------
+    pack : Path
+        The ``.tar.xz`` pack.
+    into : Path
+        Where its run directory goes.
+
+    Returns
+    -------
+    Path
+        The run directory.
+    """
+    pack = Path(pack)
+    if not pack.name.endswith(".tar.xz"):
+        raise ValueError(f"pack must be a <run name>.tar.xz file, got {pack}")
+    d = Path(into) / pack.name.removesuffix(".tar.xz")
+    if d.exists():
+        raise FileExistsError(f"{d} exists: unpack {pack.name} elsewhere")
+    with tarfile.open(pack) as tar:
+        tar.extractall(d, filter="data")
+    return d
 
 
 def verify_restart(run: Path) -> None:

@@ -12,7 +12,8 @@ from __future__ import annotations
 import operator
 from pathlib import Path
 
-__all__ = ["DUMPS", "BASE", "SAMPLE", "SPACETIME", "dump_name", "dump_file", "dump_files", "base_file"]
+__all__ = ["DUMPS", "BASE", "SAMPLE", "SPACETIME", "dump_name", "dump_file", "dump_files", "dump_number",
+           "base_file"]
 
 #: the run directory's sub-directory of dumps
 DUMPS = "dumps"
@@ -78,7 +79,31 @@ def dump_files(run_dir: Path, kind: str) -> list[Path]:
         In number order (``sample_1000`` after ``sample_999``); empty if there are none.
     """
     files = (Path(run_dir) / DUMPS).glob(f"{kind}_*.txt")
-    return sorted((p for p in files if p.stem[len(kind) + 1:].isdigit()), key=lambda p: int(p.stem[len(kind) + 1:]))
+    return sorted((p for p in files if p.stem[len(kind) + 1:].isdigit()), key=dump_number)
+
+
+def dump_number(path: Path) -> int:
+    """The number of a numbered dump (``sample_012.txt`` -> 12), the inverse of :func:`dump_file`.
+
+    Parameters
+    ----------
+    path : Path
+        A dump's path.
+
+    Returns
+    -------
+    int
+        Its number.
+
+    Raises
+    ------
+    ValueError
+        If the name is not ``<kind>_<digits>.txt``.
+    """
+    kind, _, num = Path(path).stem.rpartition("_")
+    if Path(path).suffix != ".txt" or not kind or not num.isdigit():
+        raise ValueError(f"path must name a numbered dump <kind>_<digits>.txt, got {Path(path).name}")
+    return int(num)
 
 
 def base_file(run_dir: Path) -> Path:

@@ -14,13 +14,14 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import __version__, coarse, dumps, paper
-from .layout import SAMPLE, SPACETIME, base_file, dump_file, dump_files
+from .. import __version__, coarse, dumps, layers, paper
+from .layout import SAMPLE, SPACETIME, base_file, dump_file, dump_files, dump_number
 from .scene import Scene
 from .species import Species
 
 __all__ = ["DZ", "C_SCAN", "SNAPSHOT_EVERY", "RDF_WINDOW", "RDF_EARLY_END", "PER_RUN_LISTS", "PER_RUN_DICTS", "extends",
-           "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "sample_stats", "flow_quality",
+           "read_dump", "run_info", "base_top", "BASE_LAYER", "sampled_profiles", "sample_layers", "sample_stats",
+           "flow_quality",
            "chute_profile", "series",
            "make_products", "cgscan", "snapshots", "spacetime", "default_rdf_windows", "field2d", "rdf_dataset",
            "merge_series", "run_summary", "compare_runs", "NULL_MARGIN", "against_null", "last_launch",
@@ -113,12 +114,13 @@ def base_top(run_dir: Path) -> float:
     return float(np.percentile(base["z"] + base["diameter"] / 2, 95))
 
 
-def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
-    """A finished run's steady samples, read once: its scene and state, the z origin, the sample dumps and each
-    dump's flowing grains as (z above the origin, diameter, large-grain indicator)."""
+def _read_samples(run_dir: Path, product: str = "profiles", first: int | None = None) -> dict:
+    """A finished run's steady samples (from sample ``first`` on, if given), read once: its scene and state, the z
+    origin, the sample dumps and each dump's flowing grains as (z above the origin, diameter, large-grain
+    indicator)."""
     scene, state, _ = run_info(run_dir)
     _require(scene, product, run_dir)
-    files = _sample_files(run_dir, state)
+    files = _sample_files(run_dir, state, first)
     if not files:
         raise RuntimeError(f"{run_dir}: no sample dumps")
     dumps = [read_dump(f) for f in files]
@@ -126,17 +128,25 @@ def _read_samples(run_dir: Path, product: str = "profiles") -> dict:
     z_base = scene.flow.z_origin(run_dir, box)
     grains = [(d["z"] - z_base, d["diameter"], _large(d).astype(float)) for d in dumps]
     return {"scene": scene, "state": state, "base_top": z_base, "dumps": dumps, "grains": grains,
-            "Lxy": scene.flow.lateral_box(scene.particles.R, box)}
+            "Lxy": scene.flow.lateral_box(scene.particles.R, box), "sample": [dump_number(f) for f in files]}
 
 
-def _sample_files(run_dir: Path, state: dict) -> list[Path]:
+def _sample_files(run_dir: Path, state: dict, first: int | None = None) -> list[Path]:
     """The sample dumps a run's products use: all of them, or for a resampled run (state ``sample_window``) its last
-    ``n_samples``, the earlier ones set aside as the approach to steady state."""
+    ``n_samples``, the earlier ones set aside as the approach to steady state; or, given ``first``, every sample from
+    ``first`` to the last the state counts (a hand look at the approach, ``scripts/window_drift.py``)."""
     files = dump_files(run_dir, SAMPLE)
     win = state.get("sample_window")
-    if win is None:
+    if win is None and first is None:
         return files
-    want = [dump_file(run_dir, SAMPLE, i) for i in range(int(win["first"]), int(state["samples"]))]
+    end = int(state["samples"])
+    if first is None:
+        start = int(win["first"])
+    elif isinstance(first, (int, np.integer)) and not isinstance(first, bool) and 0 <= first < end:
+        start = int(first)
+    else:
+        raise ValueError(f"first must be a sample number between 0 and {end - 1}, got {first!r}")
+    want = [dump_file(run_dir, SAMPLE, i) for i in range(start, end)]
     missing = [f.name for f in want if not f.exists()]
     if missing:
         raise RuntimeError(f"{run_dir}: sample dumps of its window missing: {', '.join(missing)}")
@@ -184,7 +194,7 @@ def _averaged(run: dict, z: np.ndarray, c: float) -> coarse.Profile1D:
     return coarse.time_average([coarse.profile_1d(zi, di, sp, Lx, Ly, z, c) for zi, di, sp in run["grains"]])
 
 
-def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
+def sampled_profiles(run_dir: Path, c: float | None = None, first: int | None = None) -> dict:
     """Per-sample coarse-grained profiles of one finished chute run, above the base top.
 
     Parameters
@@ -192,6 +202,9 @@ def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
     run_dir : Path
     c : float, optional
         Coarse-graining width in d^s; default 0.8 d^l (:func:`bidiseg.paper.c_broad`).
+    first : int, optional
+        Read every sample from this one on, set-aside samples of a resampled run included; default the samples its
+        products use (its window).
 
     Returns
     -------
@@ -200,7 +213,7 @@ def sampled_profiles(run_dir: Path, c: float | None = None) -> dict:
         ``t`` (from the start of the flow), the large grains' centre of mass ``z_com`` in each sample (d^s above
         the base top), ``n_large``, and the run's ``scene``, ``state`` and ``base_top``.
     """
-    return _profiles_of(_read_samples(Path(run_dir)), c)
+    return _profiles_of(_read_samples(Path(run_dir), first=first), c)
 
 
 def _profiles_of(run: dict, c: float | None) -> dict:
@@ -228,6 +241,42 @@ def _profiles_of(run: dict, c: float | None) -> dict:
     return {"z": z, "c": c, "profiles": profs, "u": us, "t": np.array(t), "z_com": np.array(z_com),
             "u_mean": np.array(u_mean), "scene": scene, "state": run["state"], "base_top": z_base,
             "n_large": int(np.sum(_large(dumps[0]))), "u_base": base_mom / base_mass if base_mass > 0 else float("nan")}
+
+
+def sample_layers(run_dir: Path) -> list[dict]:
+    """The §3.1 layers of each sample of a finished chute run's window, and the large grains in each (figure 5c
+    counts layers over time; the "What DEM accuracy costs" page asks where they lie and whether they hold).
+
+    Per sample, its fine (c = 0.2 d^s) profile against its broad (c = 0.8 d^l) one below the window's free surface
+    (:func:`bidiseg.layers.of_chute_profile`).  A layer's large grains are those with centres within d^l / 3 of its
+    height; their lanes across the slope are counted with a gap of d^l / 2 (:func:`bidiseg.layers.lanes`).
+
+    Parameters
+    ----------
+    run_dir : Path
+        A finished chute run (or one read as if stopped, :func:`bidiseg.dem.run.as_if_stopped`).
+
+    Returns
+    -------
+    list of dict
+        Per sample: ``sample`` (its number), ``t`` (flow time), ``layers`` (:class:`bidiseg.layers.Layers`, heights
+        in d^s above the base top), ``large`` and ``lanes`` (per layer), and ``Ly`` (the box's period across the
+        slope, d^s).
+    """
+    run = _read_samples(Path(run_dir))
+    broad, fine = _profiles_of(run, None), _profiles_of(run, paper.C_FINE)
+    R = run["scene"].particles.R
+    h = coarse.free_surface(broad["z"], coarse.time_average(broad["profiles"]).Phi, 0.1)
+    Ly = float(run["Lxy"][1])
+    out = []
+    for i, pb, pf, t, d, (zi, _, _) in zip(run["sample"], broad["profiles"], fine["profiles"], broad["t"],
+                                           run["dumps"], run["grains"]):
+        found = layers.of_chute_profile(fine["z"], pf.phi_s, broad["z"], pb.phi_s, h, d_l=R)
+        large = _large(d)
+        near = [large & (np.abs(zi - zl) < R / 3) for zl in found.z]
+        out.append({"sample": i, "t": float(t), "layers": found, "large": [int(m.sum()) for m in near],
+                    "lanes": [layers.lanes(d["y"][m], Ly, R / 2) for m in near], "Ly": Ly})
+    return out
 
 
 #: the worker's flow-stage record, per chunk, as series variables over ``step``
