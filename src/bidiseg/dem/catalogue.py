@@ -101,10 +101,12 @@ DEEP_PRIORITY = ((3, 0.9), (3, 0.5), (6, 0.5), (6, 0.7))
 #: one: the entries `bidiseg certify` prints, and each re-key registered in tests/data/scene_rekeys.json (``from``
 #: the frozen key, ``to`` the new one, ``steady_from`` the frozen key's detector fields that differ, now with
 #: ``"min_samples": 0``).  Declared: the R = 3, phibar = 0.5 pair (certify 2026-12-17, pair chi 2.39,
-#: the large-on-top start's halves chi 2.17).
+#: the large-on-top start's halves chi 2.17); the R = 6, phibar = 0.5 pair (certify 2026-12-25, round 1).
 CONTINUED: dict[tuple[str, str], int] = {
     ("deep", "chute_R3_phi0.5_th25"): 26,
     ("deep", "chute_R3_phi0.5_th25_largetop"): 44,
+    ("deep", "chute_R6_phi0.5_th25"): 44,
+    ("deep", "chute_R6_phi0.5_th25_largetop"): 37,
 }
 
 #: deep tier: candidate lateral boxes (in d^l), smallest first; a run takes the first holding >= DEEP_MIN_LARGE large grains
