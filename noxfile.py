@@ -23,11 +23,16 @@ def _install(session: nox.Session) -> None:
     session.install("--no-deps", "--no-build-isolation", *again, ".")
 
 
+#: test processes (pytest-xdist): one per core, at most 4; each test module stays in one process (--dist loadfile)
+WORKERS = max(1, min(4, os.cpu_count() or 1))
+
+
 @nox.session(python=PY)
 def tests(session: nox.Session) -> None:
-    """The test suite (numerics, data layer, DEM smoke scenes)."""
+    """The test suite (numerics, data layer, DEM smoke scenes), over WORKERS processes; `nox -s tests -- -q`
+    runs it in one."""
     _install(session)
-    session.run("python", "-m", "pytest", *(session.posargs or ["-q"]))
+    session.run("python", "-m", "pytest", *(session.posargs or ["-q", "-n", str(WORKERS), "--dist", "loadfile"]))
 
 
 @nox.session(python=PY)

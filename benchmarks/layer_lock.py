@@ -41,9 +41,9 @@ from bidiseg.dem.run import as_if_stopped
 OUT = Path(__file__).parent / "results"
 #: the pair: initial condition -> its packs, oldest first (data/setaside, then data/inflight)
 PAIR = {"small_on_top": ["setaside/chute_R6_phi0.5_th25-deep-507f038c6710dd86.tar.xz",
-                         "inflight/chute_R6_phi0.5_th25-deep-9f641ba9f20d6630.tar.xz"],
+                         "inflight/chute_R6_phi0.5_th25-deep-2a901f4bec903abc.tar.xz"],
         "large_on_top": ["setaside/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz",
-                         "inflight/chute_R6_phi0.5_th25_largetop-deep-bc3d854899a27652.tar.xz"]}
+                         "inflight/chute_R6_phi0.5_th25_largetop-deep-d05100744e618a49.tar.xz"]}
 #: a layer's partner lies within one small diameter (layers are ~d^l + d^s apart)
 TOL = 1.0
 #: the layers whose heights are followed over time (:func:`bidiseg.layers.stack_drift`): those in at least half the

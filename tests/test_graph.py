@@ -322,3 +322,16 @@ def test_every_dataset_has_one_producer_one_version_and_one_schema():
     assert set(graph.PRODUCERS) == set(SCHEMAS)
     declared = {n.dataset for needs in graph.FIGURES.values() for n in needs}
     assert declared <= made
+
+
+def test_a_run_sampled_on_keeps_its_archived_steps_and_only_that():
+    from dataclasses import replace
+
+    from bidiseg.dem import catalogue
+
+    sc = catalogue.chute(6, 0.5, 25, "deep")
+    before = replace(sc, steady=replace(sc.steady, min_samples=0))
+    assert sc.key() != before.key()
+    assert graph._samples_on(sc, before.key()) and graph._samples_on(sc, sc.key())
+    assert not graph._samples_on(before, sc.key())  # a later round is not this scene's run so far
+    assert not graph._samples_on(sc, replace(before, seed=2).key())  # another trajectory

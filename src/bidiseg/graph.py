@@ -394,7 +394,7 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
     queues here run two at once on two cores), unlike :data:`THROUGHPUT`, measured alone on one core.  Read from
     the archive's own files, whatever ``BIDISEG_SOURCE`` says.  Left out: a start the series does not hold (null),
     a run without its wall time or grain count, and a run whose scene the catalogue no longer holds under the
-    archived key (its steps are not known).
+    archived key (its steps are not known), unless the catalogue's scene only samples it on (:func:`_samples_on`).
 
     Parameters
     ----------
@@ -425,7 +425,7 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
                 continue
             name, key = run.rsplit("-", 1)
             sc = cat.get(name)
-            if sc is None or sc.key() != key:
+            if sc is None or not _samples_on(sc, key):
                 continue
             t = _last_sample(ds, pb, ic)
             t = sc.flow.time_origin() + t if np.isfinite(t) else simulated_time(sc, steady.get((pb, ic)))
@@ -433,6 +433,14 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
             rows.append({"run": run, "n_atoms": int(n), "wall": float(wall), "atom_steps": work,
                          "rate": work / float(wall)})
     return rows
+
+
+def _samples_on(sc: Scene, key: str) -> bool:
+    """Whether the run of ``key`` is ``sc``'s run, or ``sc``'s run so far before it was sampled on: ``sc`` with a
+    smaller ``steady.min_samples`` (:data:`bidiseg.dem.catalogue.CONTINUED`; the same deck and clock, so the same
+    steps to a sample)."""
+    return any(replace(sc, steady=replace(sc.steady, min_samples=m)).key() == key
+               for m in range(sc.steady.min_samples, -1, -1))
 
 
 def inventory(tier: str, root: Path | None = None) -> list[dict]:
