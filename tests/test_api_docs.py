@@ -199,3 +199,29 @@ def test_docstrings_hold_no_rst_substitutions(modname):
 def test_the_substitution_check_catches_one():
     assert _substitution_errors("The change is (|delta bulk Phi|) large.")
     assert not _substitution_errors("The change is (abs(delta bulk Phi)) large; a | b is fine.")
+
+
+_XREF = re.compile(r":(?:func|data|class|meth|attr|mod|obj):`~?([^`<]+?)`")
+
+
+def _private_targets(doc: str) -> list[str]:
+    """The cross-reference targets in ``doc`` whose last part is private (``_name``): the API page renders no
+    private object, so its nitpicky build (``-n -W``) fails on each such reference."""
+    return [t for t in _XREF.findall(doc) if t.strip().rsplit(".", 1)[-1].startswith("_")]
+
+
+@pytest.mark.parametrize("modname", MODULES)
+def test_docstrings_reference_no_private_names(modname):
+    """A public docstring's :func:`_x` is a dangling reference in the book build (CI failed on one after 25 min):
+    name a private helper in literal quotes (````_x````), or not at all."""
+    mod = importlib.import_module(modname)
+    docs = [("module", mod.__doc__ or ""), *_docstrings(mod)]
+    bad = {name: t for name, doc in docs if (t := _private_targets(doc))}
+    assert not bad, f"{modname}: references to private names, which the API page does not render: {bad}"
+
+
+def test_the_private_reference_check_catches_one():
+    assert _private_targets("unless it samples on (:func:`_samples_on`).") == ["_samples_on"]
+    assert _private_targets("see :func:`bidiseg.graph._samples_on` and :data:`~x._Y`") == [
+        "bidiseg.graph._samples_on", "x._Y"]
+    assert _private_targets("see :func:`simulated_time`, :data:`THROUGHPUT` and ``_samples_on``") == []

@@ -394,7 +394,7 @@ def archived_throughput(tier: str, root: Path | None = None) -> list[dict]:
     queues here run two at once on two cores), unlike :data:`THROUGHPUT`, measured alone on one core.  Read from
     the archive's own files, whatever ``BIDISEG_SOURCE`` says.  Left out: a start the series does not hold (null),
     a run without its wall time or grain count, and a run whose scene the catalogue no longer holds under the
-    archived key (its steps are not known), unless the catalogue's scene only samples it on (:func:`_samples_on`).
+    archived key (its steps are not known), unless the catalogue's scene only samples it on (``_samples_on``).
 
     Parameters
     ----------
