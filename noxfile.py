@@ -29,10 +29,11 @@ WORKERS = max(1, min(4, os.cpu_count() or 1))
 
 @nox.session(python=PY)
 def tests(session: nox.Session) -> None:
-    """The test suite (numerics, data layer, DEM smoke scenes), over WORKERS processes; `nox -s tests -- -q`
-    runs it in one."""
+    """The test suite (numerics, data layer, DEM smoke scenes), over WORKERS processes, printing its 15 slowest
+    tests (where CI time goes); `nox -s tests -- -q` runs it in one."""
     _install(session)
-    session.run("python", "-m", "pytest", *(session.posargs or ["-q", "-n", str(WORKERS), "--dist", "loadfile"]))
+    session.run("python", "-m", "pytest",
+                *(session.posargs or ["-q", "-n", str(WORKERS), "--dist", "loadfile", "--durations=15"]))
 
 
 @nox.session(python=PY)

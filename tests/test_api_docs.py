@@ -215,9 +215,18 @@ def test_docstrings_reference_no_private_names(modname):
     """A public docstring's :func:`_x` is a dangling reference in the book build (CI failed on one after 25 min):
     name a private helper in literal quotes (````_x````), or not at all."""
     mod = importlib.import_module(modname)
-    docs = [("module", mod.__doc__ or ""), *_docstrings(mod)]
+    docs = [("module", mod.__doc__ or ""), *_docstrings(mod), *_data_comments(mod)]
     bad = {name: t for name, doc in docs if (t := _private_targets(doc))}
     assert not bad, f"{modname}: references to private names, which the API page does not render: {bad}"
+
+
+def _data_comments(module):
+    """(name, text) of the ``#:`` doc-comment of each public module-level name, which the API page renders too."""
+    from sphinx.pycode import ModuleAnalyzer
+
+    for (cls, name), lines in ModuleAnalyzer.for_module(module.__name__).find_attr_docs().items():
+        if not cls and not name.startswith("_"):
+            yield name, "\n".join(lines)
 
 
 def test_the_private_reference_check_catches_one():
@@ -225,3 +234,6 @@ def test_the_private_reference_check_catches_one():
     assert _private_targets("see :func:`bidiseg.graph._samples_on` and :data:`~x._Y`") == [
         "bidiseg.graph._samples_on", "x._Y"]
     assert _private_targets("see :func:`simulated_time`, :data:`THROUGHPUT` and ``_samples_on``") == []
+    from bidiseg.dem import deck
+
+    assert "NEIGHBOR_SKIN" in dict(_data_comments(deck))  # the #: comments are read

@@ -226,8 +226,15 @@ def test_interrupted_run_resumes_elsewhere_from_its_checkpoint(tmp_path, monkeyp
 
 
 def test_smoke_intruder_scene(tmp_path):
+    """An intruder scene places one large grain among the flowing ones and it is still there, flowing, at its
+    sample: shortened to 2 units of flow and one sample 2 units later (the full smoke run, 60 units of flow and 3
+    samples 10 apart, took ~10 min of CI under load)."""
+    from dataclasses import replace
+
     sc = catalogue.chute(4.2, None, 25, "smoke")
-    d = regenerate(sc, tmp_path, progress=False)
+    sc = replace(sc, steady=replace(sc.steady, t_min=2.0, t_max=2.0),
+                 outputs=replace(sc.outputs, n_samples=1, sample_every=2.0))
+    d = regenerate(sc, tmp_path, progress=False, max_seconds=1800)
     dump = products.read_dump(sorted((d / "dumps").glob("sample_*.txt"))[-1])
     assert int(np.sum(dump["type"] == 2)) == 1  # one large intruder among the flowing grains
 
