@@ -52,9 +52,11 @@ def _fast_closing(d):
 
 
 def _closing_within_the_run(d):
-    """A drift that closes the gap in under the run's remaining time but over 10^4 time units: t pushed back."""
+    """A drift that closes the gap in under the run's remaining time but over 10^4 time units: t pushed back by
+    10^6, past any closing time these drifts give (a fixed 5 x 10^4 stopped failing once the measured drift slowed
+    to -0.29 d^s per 1000, a closing time of ~62,000)."""
     for r in d["samples"]["large_on_top"]:
-        r["t"] -= 50000.0
+        r["t"] -= 1e6
 
 
 def _spread(d):
